@@ -1,0 +1,68 @@
+"""mrs_convex: severe-fault accommodation in multi-robot transportation.
+
+Robots carry a rigid convex polygonal object from below. The package solves the optimal
+formation (thesis Eq. 2.12, 3.2) by sequential convex programming, reassigns spots with
+the Hungarian method (Eq. 3.3-3.4), repositions survivors one by one with the Improved
+Artificial Potential Field (Eq. 3.5-3.11) while keeping the object balanced (Sec. 3.5-3.6),
+carries the object on as one rigid body (Eq. 4.1-4.3), and filters every velocity
+command through a QP safety layer.
+
+Public names are imported lazily, so ``import mrs_convex`` stays fast and loads cvxpy,
+qpsolvers or matplotlib only when a stage that needs them is used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.1.0"
+
+# public name -> submodule that defines it
+_EXPORTS: dict[str, str] = {
+    "MrsConvexError": "exceptions",
+    "InvalidInputError": "exceptions",
+    "ScenarioError": "exceptions",
+    "InfeasibleError": "exceptions",
+    "SolverError": "exceptions",
+    "MissionError": "exceptions",
+    "ConvexPolygon": "geometry",
+    "Obstacle": "geometry",
+    "FormationParams": "params",
+    "IAPFParams": "params",
+    "MotionParams": "params",
+    "SafetyParams": "params",
+    "Event": "events",
+    "robot_forces": "iapf",
+    "transport_forces": "iapf",
+}
+
+__all__ = ["__version__", *sorted(_EXPORTS)]
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from .events import Event
+    from .exceptions import (
+        InfeasibleError,
+        InvalidInputError,
+        MissionError,
+        MrsConvexError,
+        ScenarioError,
+        SolverError,
+    )
+    from .geometry import ConvexPolygon, Obstacle
+    from .iapf import robot_forces, transport_forces
+    from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'mrs_convex' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

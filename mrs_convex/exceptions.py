@@ -1,0 +1,74 @@
+"""The package's exception tree.
+
+Every error the package raises on purpose derives from :class:`MrsConvexError`.
+Bad input raises :class:`InvalidInputError`, which is also a :class:`ValueError`,
+so ``except ValueError`` keeps working for callers that do not know the package.
+
+::
+
+    MrsConvexError
+     +-- InvalidInputError (ValueError)     malformed polygon, array shape, parameter, scenario
+     |    +-- ScenarioError                 a scenario file: names the key, value and expectation
+     +-- InfeasibleError (ValueError)       the problem has no solution (too many robots, ...)
+     +-- SolverError (RuntimeError)         a numerical backend failed or returned a wrong answer
+     +-- MissionError (RuntimeError)        a simulated mission could not complete
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "InfeasibleError",
+    "InvalidInputError",
+    "MissionError",
+    "MrsConvexError",
+    "ScenarioError",
+    "SolverError",
+]
+
+
+class MrsConvexError(Exception):
+    """Base class of every error raised by :mod:`mrs_convex`."""
+
+
+class InvalidInputError(MrsConvexError, ValueError):
+    """An argument is malformed: wrong shape, non-finite, out of range, non-convex, ..."""
+
+
+class ScenarioError(InvalidInputError):
+    """A scenario file is malformed.
+
+    Parameters
+    ----------
+    message
+        What is wrong, naming the key, the bad value and what was expected.
+    key
+        Dotted path of the offending key (e.g. ``"obstacles[2].radius"``), if any.
+    """
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+class InfeasibleError(MrsConvexError, ValueError):
+    """The requested problem has no feasible solution (e.g. too many robots for the object)."""
+
+
+class SolverError(MrsConvexError, RuntimeError):
+    """A numerical backend failed, or returned an answer that does not verify.
+
+    Parameters
+    ----------
+    message
+        Human-readable description.
+    backend
+        Name of the backend (e.g. ``"cvxpy/CLARABEL"``, ``"qpsolvers/daqp"``).
+    """
+
+    def __init__(self, message: str, backend: str | None = None) -> None:
+        super().__init__(f"[{backend}] {message}" if backend else message)
+        self.backend = backend
+
+
+class MissionError(MrsConvexError, RuntimeError):
+    """A simulated stage or mission could not complete (trapped, infeasible order, ...)."""

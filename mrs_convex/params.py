@@ -1,0 +1,243 @@
+"""Parameter sets of the thesis tables, as frozen keyword-only dataclasses.
+
+The defaults are the thesis values:
+
+* :class:`FormationParams` -- Table 2.1 (d_r, w, r), plus a boundary margin (0 as in Eq. 2.8).
+* :class:`IAPFParams` -- Table 3.1 (repositioning); :meth:`IAPFParams.transport` gives
+  Table 4.1 (k_att = 15 for the rigid-body transport stage).
+* :class:`MotionParams` -- what the thesis leaves unstated: the time step and the
+  thresholds of the local-minimum, reaching-temporary-target and reaching-final-target
+  conditions (Sec. 3.6), and time limits.
+* :class:`SafetyParams` -- the QP safety layer (beyond the thesis).
+
+All lengths are in metres, speeds in m/s, times in seconds. Every field is validated on
+construction; a bad value raises :class:`~mrs_convex.exceptions.InvalidInputError`
+naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Self
+
+from .exceptions import InvalidInputError
+
+__all__ = ["FormationParams", "IAPFParams", "MotionParams", "SafetyParams"]
+
+
+def _check_positive(obj: Any, *names: str, allow_zero: bool = False) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InvalidInputError(f"{type(obj).__name__}.{name} must be a number, got {value!r}")
+        if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+            bound = ">= 0" if allow_zero else "> 0"
+            raise InvalidInputError(
+                f"{type(obj).__name__}.{name} must be finite and {bound}, got {value!r}"
+            )
+
+
+class _Params:
+    """Mixin: ``replace`` with validation and a plain-dict view."""
+
+    def replace(self, **changes: Any) -> Self:
+        """Return a copy with ``changes`` applied (unknown names raise InvalidInputError)."""
+        known = {f.name for f in fields(self)}  # type: ignore[arg-type]
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise InvalidInputError(
+                f"unknown {type(self).__name__} field(s) {unknown}; known: {sorted(known)}"
+            )
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The parameters as a plain dictionary (for logs and JSON)."""
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
+
+
+@dataclass(frozen=True, kw_only=True)
+class FormationParams(_Params):
+    """Parameters of the optimal formation, Eq. 2.12 and 3.2 (Table 2.1).
+
+    Attributes
+    ----------
+    d_r
+        Minimum distance between two robots, and between a robot and a faulty robot
+        (Eq. 2.10, 3.1), m.
+    w
+        Weight factor omega of the sum of squared distances in Eq. 2.1.
+    r
+        Robot radius, m (used for drawing, and as a natural boundary margin).
+    margin
+        Inward distance every robot keeps from the object boundary, m. 0 reproduces
+        Eq. 2.8 exactly; ``r`` keeps whole robot bodies under the object.
+    """
+
+    d_r: float = 0.6
+    w: float = 0.5
+    r: float = 0.1
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "d_r", "r")
+        _check_positive(self, "w", "margin", allow_zero=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class IAPFParams(_Params):
+    """Improved Artificial Potential Field parameters, Eq. 3.5-3.11 and 4.1-4.3.
+
+    Defaults are Table 3.1 (repositioning); :meth:`transport` returns Table 4.1.
+
+    Attributes
+    ----------
+    k_att
+        Constant of the attractive potential, Eq. 3.5-3.6 / 4.1.
+    k_rep_o
+        Constant of the obstacle repulsive potential, Eq. 3.7-3.9 / 4.2.
+    rho_o
+        Range of the obstacle repulsive potential, m.
+    rho_c
+        Obstacle collision range (centre distance), m.
+    k_rep_e
+        Constant of the object-edge repulsive potential, Eq. 3.10.
+    rho_e
+        Range of the object-edge repulsive potential, m.
+    n
+        IAPF exponent (positive).
+    v_max
+        Speed cap of a robot, m/s; the resultant force is the velocity command (Eq. 3.11).
+    """
+
+    k_att: float = 6.0
+    k_rep_o: float = 1.0
+    rho_o: float = 0.8
+    rho_c: float = 0.3
+    k_rep_e: float = 0.5
+    rho_e: float = 0.2
+    n: float = 2.0
+    v_max: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "k_att", "rho_o", "rho_c", "rho_e", "n", "v_max")
+        _check_positive(self, "k_rep_o", "k_rep_e", allow_zero=True)
+        if self.rho_c >= self.rho_o:
+            raise InvalidInputError(
+                f"IAPFParams.rho_c ({self.rho_c}) must be smaller than rho_o ({self.rho_o}):"
+                " the collision range lies inside the repulsive range"
+            )
+
+    @classmethod
+    def transport(cls, **overrides: Any) -> IAPFParams:
+        """Table 4.1: the parameters of the rigid-body transport stage (k_att = 15)."""
+        return cls(**{"k_att": 15.0, **overrides})
+
+
+@dataclass(frozen=True, kw_only=True)
+class MotionParams(_Params):
+    """Integration step and the conditions of Sec. 3.6 that the thesis leaves unquantified.
+
+    Attributes
+    ----------
+    dt
+        Fixed explicit-Euler time step, s (a robot at v_max moves v_max * dt per step).
+    goal_tol
+        Reaching-final-target condition: distance to the target below which a robot
+        (or the object's centroid, in transport) has arrived, m.
+    temp_tol
+        Reaching-temporary-target condition: distance below which the temporary target
+        is dropped and the real target restored, m.
+    force_tol
+        Local-minimum condition: the resultant force (m/s) below which a robot that is
+        farther than ``goal_tol`` from its target is trapped.
+    stall_time
+        Local-minimum condition, second form: a robot that moved less than
+        ``stall_dist`` over the last ``stall_time`` seconds while away from its target is
+        trapped too (catches slow limit cycles that never drive the force to zero), s.
+    stall_dist
+        See ``stall_time``, m.
+    max_time
+        Time limit of one robot's repositioning, or of one transport leg, s.
+    max_escapes
+        How many temporary targets one robot (or the MRS, on one leg) may take before
+        the stage fails as trapped.
+    """
+
+    dt: float = 0.002
+    goal_tol: float = 0.01
+    temp_tol: float = 0.05
+    force_tol: float = 0.05
+    stall_time: float = 0.3
+    stall_dist: float = 0.005
+    max_time: float = 30.0
+    max_escapes: int = 10
+
+    def __post_init__(self) -> None:
+        _check_positive(
+            self,
+            "dt",
+            "goal_tol",
+            "temp_tol",
+            "force_tol",
+            "stall_time",
+            "stall_dist",
+            "max_time",
+        )
+        if (
+            isinstance(self.max_escapes, bool)
+            or not isinstance(self.max_escapes, int)
+            or (self.max_escapes < 0)
+        ):
+            raise InvalidInputError(
+                f"MotionParams.max_escapes must be an integer >= 0, got {self.max_escapes!r}"
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetyParams(_Params):
+    """QP safety layer on the IAPF velocity commands (beyond the thesis).
+
+    Discrete-time barrier conditions ``h(q + u dt) >= (1 - gamma) h(q)`` linearised
+    conservatively (exact for the linear barriers), so a command accepted by the filter
+    keeps every barrier non-negative at the next step.
+
+    Attributes
+    ----------
+    enabled
+        Filter on (default for ``simulate`` and campaigns) or off (the thesis's IAPF).
+    gamma
+        Barrier decay rate per step, in (0, 1].
+    boundary_margin
+        Inward distance a moving robot keeps from every object edge, m.
+    clearance
+        Centre distance kept from obstacles, failed robots and other robots, m.
+        ``None`` uses the IAPF collision range ``rho_c``.
+    balance_margin
+        Distance the object's centroid keeps inside the support hull while a robot moves, m.
+    backend
+        qpsolvers backend name (``"daqp"`` by default, chosen by measurement), or
+        ``"cvxpy"`` for the cvxpy parameter problem.
+    """
+
+    enabled: bool = True
+    gamma: float = 0.5
+    boundary_margin: float = 0.0
+    clearance: float | None = None
+    balance_margin: float = 0.02
+    backend: str = "daqp"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise InvalidInputError(f"SafetyParams.enabled must be a bool, got {self.enabled!r}")
+        _check_positive(self, "gamma")
+        if self.gamma > 1:
+            raise InvalidInputError(f"SafetyParams.gamma must be in (0, 1], got {self.gamma!r}")
+        _check_positive(self, "boundary_margin", "balance_margin", allow_zero=True)
+        if self.clearance is not None:
+            _check_positive(self, "clearance")
+        if not isinstance(self.backend, str) or not self.backend:
+            raise InvalidInputError(
+                f"SafetyParams.backend must be a backend name, got {self.backend!r}"
+            )
