@@ -1,0 +1,346 @@
+"""The ``mrs-convex`` command line.
+
+Structure: one ``_add_<name>(subparsers)`` function per subcommand registers its parser
+and sets ``func=cmd_<name>``; :data:`SUBCOMMANDS` lists them in display order. To add a
+subcommand, write ``_add_simulate`` / ``cmd_simulate`` and append ``_add_simulate`` to
+:data:`SUBCOMMANDS`. Every ``cmd_*`` returns an exit code. Errors of the package
+(:class:`~mrs_convex.exceptions.MrsConvexError`) and unreadable files end the program
+with a one-line message on stderr and exit code 2 (see :func:`main`).
+
+Output files are written atomically with :func:`write_atomic` / :func:`save_figure_atomic`
+(temporary file in the same directory, then rename), so a failure never leaves a
+half-written file behind.
+
+Subcommands
+-----------
+``solve OBJECT --robots N``
+    Optimal formation (thesis Eq. 2.12, or Eq. 3.2 with ``--faulty``).
+``bench formation|safety|all``
+    Backend comparison (see :mod:`mrs_convex.bench`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import tempfile
+import tomllib
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .exceptions import InvalidInputError, MrsConvexError
+
+__all__ = ["SUBCOMMANDS", "build_parser", "load_object", "main", "write_atomic"]
+
+log = logging.getLogger(__name__)
+
+
+class CliError(Exception):
+    """A user-facing error of the command line (exit code 2)."""
+
+
+# -- helpers shared by the subcommands ---------------------------------------------------
+def write_atomic(path: str | os.PathLike[str], data: str | bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename.
+
+    Parameters
+    ----------
+    path
+        Destination file; its directory must exist.
+    data
+        Text (written as UTF-8) or bytes.
+
+    Returns
+    -------
+    Path
+        The destination path.
+    """
+    dest = Path(path)
+    directory = dest.parent if str(dest.parent) else Path(".")
+    if not directory.is_dir():
+        raise CliError(f"cannot write {dest}: directory {directory} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        os.replace(tmp, dest)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return dest
+
+
+def save_figure_atomic(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:
+    """Save a matplotlib figure atomically (format from the suffix of ``path``)."""
+    import io
+
+    dest = Path(path)
+    fmt = dest.suffix.lstrip(".").lower() or "png"
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, **kwargs)
+    return write_atomic(dest, buf.getvalue())
+
+
+def _parse_point(text: str) -> tuple[float, float]:
+    parts = text.replace(";", ",").split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y (two numbers), got {text!r}") from None
+    return x, y
+
+
+def _parse_int_list(text: str) -> list[int]:
+    try:
+        values = [int(p) for p in text.split(",") if p.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got {text!r}"
+        ) from None
+    if not values or any(v <= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def load_object(path: str | os.PathLike[str]) -> Any:
+    """Read an object polygon from a JSON or TOML file.
+
+    JSON: ``{"vertices": [[x, y], ...]}``; TOML: ``vertices = [[x, y], ...]``. The
+    format follows the suffix (``.json`` / ``.toml``).
+
+    Returns
+    -------
+    ConvexPolygon
+        The validated polygon.
+
+    Raises
+    ------
+    CliError
+        If the file cannot be read or parsed, or holds no valid convex polygon.
+    """
+    from .geometry import ConvexPolygon
+
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise CliError(f"cannot read object file {p}: {exc.strerror or exc}") from exc
+    suffix = p.suffix.lower()
+    try:
+        if suffix == ".toml":
+            data = tomllib.loads(raw.decode("utf-8"))
+        elif suffix == ".json":
+            data = json.loads(raw.decode("utf-8"))
+        else:
+            raise CliError(f"object file {p} must end in .json or .toml")
+    except (UnicodeDecodeError, json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise CliError(f"object file {p} is not valid {suffix[1:].upper()}: {exc}") from exc
+    if not isinstance(data, dict) or "vertices" not in data:
+        raise CliError(f"object file {p} must define 'vertices' = [[x, y], ...]")
+    try:
+        return ConvexPolygon(data["vertices"])
+    except InvalidInputError as exc:
+        raise CliError(f"object file {p}: {exc}") from exc
+
+
+# -- solve -----------------------------------------------------------------------------
+def _add_solve(sub: Any) -> None:
+    p = sub.add_parser(
+        "solve",
+        help="optimal formation of N robots under an object (Eq. 2.12 / 3.2)",
+        description="Solve the optimal formation (thesis Eq. 2.12; with --faulty, Eq. 3.2).",
+    )
+    p.add_argument("object", help="object file: JSON {'vertices': [[x,y],...]} or TOML")
+    p.add_argument("--robots", "-n", type=int, required=True, help="number of (healthy) robots")
+    p.add_argument(
+        "--faulty",
+        type=_parse_point,
+        action="append",
+        default=[],
+        metavar="X,Y",
+        help="position of a faulty robot (repeatable), Eq. 3.1",
+    )
+    p.add_argument("--method", default="scp", choices=["scp", "slsqp"], help="solver method")
+    p.add_argument(
+        "--backend",
+        default=None,
+        help="e.g. qpsolvers:daqp (default), cvxpy:CLARABEL, qpsolvers:osqp",
+    )
+    p.add_argument("--starts", type=int, default=None, help="number of starts (default: quality)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
+    p.add_argument("--d-r", type=float, default=None, help="minimum robot distance d_r, m")
+    p.add_argument("--w", type=float, default=None, help="weight factor omega of Eq. 2.1")
+    p.add_argument("--margin", type=float, default=None, help="inward boundary margin, m")
+    p.add_argument("--plot", default=None, metavar="OUT.png", help="draw the formation")
+    p.add_argument("--json", default=None, metavar="OUT.json", help="write the result as JSON")
+    p.set_defaults(func=cmd_solve)
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    """Run ``mrs-convex solve``: print the formation, objective, violation and times."""
+    from .formation import solve_formation
+    from .params import FormationParams
+
+    polygon = load_object(args.object)
+    overrides = {
+        k: v
+        for k, v in (("d_r", args.d_r), ("w", args.w), ("margin", args.margin))
+        if v is not None
+    }
+    params = FormationParams(**overrides)
+    faulty = args.faulty or None
+    result = solve_formation(
+        polygon,
+        args.robots,
+        faulty=faulty,
+        params=params,
+        method=args.method,
+        backend=args.backend,
+        starts=args.starts,
+        seed=args.seed,
+    )
+    out = sys.stdout
+    out.write(f"object: {polygon.k} vertices, area {polygon.area:.4g} m^2, ")
+    out.write(f"centroid c_o = ({polygon.centroid[0]:.6g}, {polygon.centroid[1]:.6g})\n")
+    out.write(f"method {result.method} / backend {result.backend}, winning start {result.start}\n")
+    out.write("robot          x            y\n")
+    for i, (x, y) in enumerate(result.positions, start=1):
+        out.write(f"{i:5d} {x:12.6f} {y:12.6f}\n")
+    out.write(f"objective (Eq. 2.1, maximised): {result.objective:.9g}\n")
+    out.write(f"max constraint violation: {result.max_violation:.3g} m\n")
+    t = result.times
+    out.write(
+        f"iterations {result.iterations}, status {result.status}; times: build {t['build']:.4f} s,"
+        f" solve {t['solve']:.4f} s, total {t['total']:.4f} s\n"
+    )
+    if args.json:
+        payload = result.to_dict()
+        payload["object"] = {"vertices": polygon.vertices.tolist()}
+        write_atomic(args.json, json.dumps(payload, indent=2) + "\n")
+        out.write(f"wrote {args.json}\n")
+    if args.plot:
+        _plot_formation(polygon, result, faulty, args.plot)
+        out.write(f"wrote {args.plot}\n")
+    return 0
+
+
+def _plot_formation(polygon: Any, result: Any, faulty: Any, path: str) -> None:
+    """Object, robots numbered 1..n, c_o and the formation polygon (angular order)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .geometry import angular_order
+
+    q = result.positions
+    c = polygon.centroid
+    fig, ax = plt.subplots(figsize=(6, 6))
+    try:
+        v = np.vstack([polygon.vertices, polygon.vertices[:1]])
+        ax.fill(v[:, 0], v[:, 1], color="0.92", zorder=0)
+        ax.plot(v[:, 0], v[:, 1], color="0.3", lw=1.5, label="object")
+        order = angular_order(q, c)
+        f = np.vstack([q[order], q[order[:1]]])
+        ax.plot(f[:, 0], f[:, 1], "--", color="tab:blue", lw=1, label="formation polygon")
+        ax.scatter(q[:, 0], q[:, 1], s=60, color="tab:blue", zorder=3, label="robots")
+        for i, (x, y) in enumerate(q, start=1):
+            ax.annotate(str(i), (x, y), xytext=(4, 4), textcoords="offset points", fontsize=8)
+        if faulty:
+            fq = np.asarray(faulty, dtype=float)
+            ax.scatter(fq[:, 0], fq[:, 1], s=60, color="black", zorder=3, label="faulty")
+        ax.scatter([c[0]], [c[1]], marker="x", s=80, color="tab:red", zorder=4, label="$c_o$")
+        ax.set_aspect("equal")
+        ax.set_title(f"n = {len(q)}, objective {result.objective:.4g}")
+        ax.legend(loc="best", fontsize=8)
+        save_figure_atomic(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
+
+
+# -- bench -----------------------------------------------------------------------------
+def _add_bench(sub: Any) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="compare solvers and backends on seeded random instances",
+        description="Benchmark (not a test): time, quality and feasibility per method and size.",
+    )
+    p.add_argument("kind", choices=["formation", "safety", "all"], help="what to benchmark")
+    p.add_argument("--sizes", type=_parse_int_list, default=None, help="robot counts, e.g. 4,12")
+    p.add_argument("--instances", type=int, default=None, help="random instances per size")
+    p.add_argument("--quick", action="store_true", help="small run (under a minute)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the instances")
+    p.add_argument("--json", default=None, metavar="OUT.json", help="write the rows as JSON")
+    p.add_argument("--plot", default=None, metavar="OUT.png", help="log-log time vs robots")
+    p.set_defaults(func=cmd_bench)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run ``mrs-convex bench``: table on screen, optional JSON and plot."""
+    from . import bench
+
+    if args.instances is not None and args.instances <= 0:
+        raise CliError(f"--instances must be positive, got {args.instances}")
+    report = bench.run(
+        args.kind, sizes=args.sizes, instances=args.instances, quick=args.quick, seed=args.seed
+    )
+    sys.stdout.write(bench.format_table(report) + "\n")
+    if args.json:
+        write_atomic(args.json, json.dumps(report, indent=2) + "\n")
+        sys.stdout.write(f"wrote {args.json}\n")
+    if args.plot:
+        fig = bench.plot_report(report)
+        try:
+            save_figure_atomic(fig, args.plot, dpi=120)
+        finally:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+        sys.stdout.write(f"wrote {args.plot}\n")
+    return 0
+
+
+# -- entry point ---------------------------------------------------------------------------
+#: Subcommand registrars, in display order. Append yours (``_add_simulate``, ...).
+SUBCOMMANDS: list[Callable[[Any], None]] = [_add_solve, _add_bench]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="mrs-convex",
+        description="Severe-fault accommodation in multi-robot transportation (C. Wang).",
+    )
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``mrs-convex``; returns the exit code (2 on a user-facing error)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except (CliError, MrsConvexError, OSError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        sys.stderr.write(f"mrs-convex {args.command}: error: {msg}\n")
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
