@@ -10,21 +10,31 @@ robots, and -- during repositioning -- the other robots); distances are centre d
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .exceptions import InvalidInputError
 from .geometry import ConvexPolygon, as_point, as_points
-from .params import IAPFParams
+from .params import IAPFParams, MotionParams
 
 __all__ = [
     "RobotForces",
+    "StallDetector",
+    "TemporaryTargetChoice",
     "TransportForces",
     "attractive_force",
+    "candidate_targets",
     "cap_speed",
+    "choose_temporary_target",
     "edge_repulsion",
+    "involved_obstacles",
+    "local_minimum_condition",
     "obstacle_repulsion",
+    "perpendicular_direction",
     "robot_forces",
     "transport_forces",
 ]
@@ -314,3 +324,298 @@ def transport_forces(
     rep = o1.sum(axis=1) + o2.sum(axis=1)
     total = att + rep.sum(axis=0)
     return TransportForces(att, o1, o2, rep, total, cap_speed(total, params.v_max))
+
+
+# ---------------------------------------------------------------------------------------
+# Sec. 3.4 / 3.6: local minima and temporary targets
+# ---------------------------------------------------------------------------------------
+
+
+def local_minimum_condition(
+    force: ArrayLike,
+    q: ArrayLike,
+    goal: ArrayLike,
+    motion: MotionParams,
+    *,
+    tol: float | None = None,
+) -> bool:
+    """The "local minimum condition" of Sec. 3.6 (first form).
+
+    A robot is trapped when it has not reached its target but the resultant force on it
+    (Eq. 3.11) is close to zero:
+
+    .. math:: \\|F(q)\\| < \\text{force\\_tol} \\quad\\text{and}\\quad \\|q_d - q\\| > \\text{tol}
+
+    The thesis gives no numbers; ``motion.force_tol`` (m/s, the force is a velocity
+    command) is the threshold on the force, and ``tol`` (default ``motion.goal_tol``) the
+    distance below which the robot counts as arrived. Near a target free of repulsion the
+    force is ``k_att * |q_d - q|``, so ``force_tol / k_att`` should stay below ``tol``
+    (with Table 3.1, 0.05 / 6 = 0.0083 m < goal_tol = 0.01 m): an arriving robot is never
+    mistaken for a trapped one.
+
+    Parameters
+    ----------
+    force
+        Resultant force F (2,), before the speed cap, m/s.
+    q, goal
+        Robot position and the target it is heading to, m.
+    motion
+        ``force_tol`` and ``goal_tol`` are used.
+    tol
+        Arrival distance, m; defaults to ``motion.goal_tol`` (use ``motion.temp_tol``
+        while heading to a temporary target).
+    """
+    f = np.asarray(force, dtype=float)
+    dist = float(np.linalg.norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float)))
+    arrive = motion.goal_tol if tol is None else float(tol)
+    return bool(np.linalg.norm(f) < motion.force_tol and dist > arrive)
+
+
+class StallDetector:
+    """The local-minimum condition, second form (``MotionParams.stall_time/stall_dist``).
+
+    Explicit Euler on a stiff repulsive field can settle into a small limit cycle around
+    a local minimum instead of driving the force to zero; the robot then oscillates in
+    place. This detector reports a stall when the displacement over the last
+    ``stall_time`` seconds is below ``stall_dist`` (it needs a full window of samples,
+    and :meth:`reset` restarts the window whenever the goal changes).
+
+    Parameters
+    ----------
+    motion
+        ``dt``, ``stall_time`` and ``stall_dist`` are used.
+    """
+
+    def __init__(self, motion: MotionParams) -> None:
+        self._window = max(1, round(motion.stall_time / motion.dt))
+        self._dist = motion.stall_dist
+        self._hist: deque[NDArray[np.float64]] = deque(maxlen=self._window + 1)
+
+    def reset(self) -> None:
+        """Forget the history (call when the goal changes)."""
+        self._hist.clear()
+
+    def update(self, q: ArrayLike) -> bool:
+        """Record position ``q``; True if the robot stalled over the last window."""
+        self._hist.append(np.array(q, dtype=float))
+        if len(self._hist) <= self._window:
+            return False
+        return bool(np.linalg.norm(self._hist[-1] - self._hist[0]) < self._dist)
+
+
+def involved_obstacles(q: ArrayLike, obstacles: ArrayLike, rho_o: float) -> NDArray[np.intp]:
+    """Step 1 of Sec. 3.4: the obstacles whose repulsive range contains the robot.
+
+    Returns the indices j with :math:`\\|q - q_{obs,j}\\| \\le \\rho_o` (Eq. 3.8), sorted
+    by distance (nearest first).
+    """
+    p = as_point(q, "robot position")
+    obs = as_points(obstacles, "obstacles")
+    if obs.shape[0] == 0:
+        return np.zeros(0, dtype=np.intp)
+    d = np.linalg.norm(obs - p, axis=1)
+    idx = np.flatnonzero(d <= rho_o)
+    return idx[np.argsort(d[idx], kind="stable")].astype(np.intp)
+
+
+def perpendicular_direction(q: ArrayLike, goal: ArrayLike) -> NDArray[np.float64]:
+    """The unit vector u of Eq. 3.13, perpendicular to the robot-to-target direction.
+
+    .. math:: \\hat u = \\frac{\\overrightarrow{Q_h Q_d}}{\\|\\overrightarrow{Q_h Q_d}\\|}
+              \\begin{bmatrix} 0 & 1 \\\\ -1 & 0 \\end{bmatrix}
+
+    (a row vector times the matrix: ``(dx, dy) -> (-dy, dx)``, the direction turned
+    90 degrees counter-clockwise).
+
+    Raises
+    ------
+    InvalidInputError
+        If the robot is at its target (the direction is undefined).
+    """
+    d = as_point(goal, "target") - as_point(q, "robot position")
+    norm = float(np.linalg.norm(d))
+    if norm <= _MIN_DIST:
+        raise InvalidInputError(
+            f"the direction to the target is undefined: the robot is at its target {d.tolist()}"
+        )
+    return (d / norm) @ np.array([[0.0, 1.0], [-1.0, 0.0]])
+
+
+def candidate_targets(
+    q: ArrayLike, goal: ArrayLike, obstacle: ArrayLike, rho_o: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Step 2 of Sec. 3.4: candidate temporary targets P1, P2 of one obstacle (Eq. 3.12).
+
+    .. math:: P_1 = Q_o + \\rho_o \\hat u, \\qquad P_2 = Q_o - \\rho_o \\hat u
+
+    the two ends of the diameter of the obstacle's repulsive range perpendicular to the
+    line from the robot to its target (``u`` from :func:`perpendicular_direction`).
+    """
+    u = perpendicular_direction(q, goal)
+    c = as_point(obstacle, "obstacle position")
+    return c + rho_o * u, c - rho_o * u
+
+
+#: Level of a chosen temporary target: the thesis rule, or the documented relaxation.
+TargetLevel = Literal["thesis", "relaxed"]
+
+
+@dataclass(frozen=True)
+class TemporaryTargetChoice:
+    """Outcome of the four steps of Sec. 3.4 (and the relaxation used when they fail).
+
+    Attributes
+    ----------
+    target
+        The chosen temporary target (2,), or ``None`` if no candidate is usable.
+    level
+        ``"thesis"``: Step 3 as written (inside the object, outside every repulsive
+        range); ``"relaxed"``: no thesis-feasible candidate existed, the target is inside
+        the object and outside every collision range ``rho_c``; ``None``: nothing usable.
+    involved
+        Indices of the involved obstacles (Step 1), nearest first.
+    candidates
+        (2k, 2) P1, P2 of each involved obstacle, in the order of ``involved``.
+    source
+        (2k,) index of the obstacle each candidate comes from.
+    feasible
+        (2k,) Step 3 (thesis) feasibility of each candidate.
+    relaxed
+        (2k,) relaxed feasibility (inside the object, clear of every ``rho_c``).
+    chosen
+        Index of the chosen candidate in ``candidates``, or ``None``.
+    reason
+        Why nothing was chosen, or ``None``.
+    """
+
+    target: NDArray[np.float64] | None
+    level: TargetLevel | None
+    involved: NDArray[np.intp]
+    candidates: NDArray[np.float64]
+    source: NDArray[np.intp]
+    feasible: NDArray[np.bool_]
+    relaxed: NDArray[np.bool_]
+    chosen: int | None
+    reason: str | None
+
+    def to_dict(self, labels: list[str] | tuple[str, ...] | None = None) -> dict[str, Any]:
+        """JSON-able form; ``labels`` name the obstacles (indices otherwise)."""
+
+        def name(j: int) -> str | int:
+            return labels[j] if labels is not None else int(j)
+
+        return {
+            "target": None if self.target is None else self.target.tolist(),
+            "level": self.level,
+            "involved": [name(int(j)) for j in self.involved],
+            "candidates": self.candidates.tolist(),
+            "source": [name(int(j)) for j in self.source],
+            "feasible": [bool(b) for b in self.feasible],
+            "relaxed": [bool(b) for b in self.relaxed],
+            "chosen": self.chosen,
+            "reason": self.reason,
+        }
+
+
+def choose_temporary_target(
+    q: ArrayLike,
+    goal: ArrayLike,
+    polygon: ConvexPolygon,
+    obstacles: ArrayLike,
+    params: IAPFParams,
+    *,
+    centroid: ArrayLike | None = None,
+    tol: float = 1e-9,
+) -> TemporaryTargetChoice:
+    """The four steps of Sec. 3.4 that pick a temporary target to escape a local minimum.
+
+    1. *Involved obstacles*: every obstacle with the robot in its repulsive range
+       (:func:`involved_obstacles`).
+    2. *Candidates*: P1, P2 of each involved obstacle (Eq. 3.12-3.13,
+       :func:`candidate_targets`).
+    3. *Feasible candidates*: inside the object (Eq. 2.8) and outside the repulsive range
+       of every obstacle, ``|P - q_obs| >= rho_o`` (a candidate lies exactly on the range
+       of its own obstacle, so the comparison allows ``tol``).
+    4. *Best*: the feasible candidate closest to the object's centroid c_o.
+
+    The thesis does not say what happens when Step 3 leaves nothing (likely when several
+    obstacles, failed robots and waiting robots crowd the object). Then the rule is
+    relaxed to "inside the object and outside every *collision* range" (``|P - q_obs| >
+    rho_c``), again choosing the candidate closest to c_o (``level == "relaxed"``). If even
+    that leaves nothing, or no obstacle is involved, ``target`` is ``None`` and ``reason``
+    says why; the caller reports the failure.
+
+    Parameters
+    ----------
+    q
+        The trapped robot's position (2,), m.
+    goal
+        Its real target (defines u, Eq. 3.13), m.
+    polygon
+        The object.
+    obstacles
+        (m, 2) centres of everything the robot avoids, m.
+    params
+        ``rho_o`` and ``rho_c`` are used.
+    centroid
+        c_o; defaults to ``polygon.centroid``.
+    tol
+        Slack of the range comparisons, m.
+    """
+    p = as_point(q, "robot position")
+    g = as_point(goal, "target")
+    obs = as_points(obstacles, "obstacles")
+    c_o = polygon.centroid if centroid is None else as_point(centroid, "centroid")
+    involved = involved_obstacles(p, obs, params.rho_o)
+    empty_b = np.zeros(0, dtype=bool)
+    if involved.size == 0:
+        return TemporaryTargetChoice(
+            None,
+            None,
+            involved,
+            np.zeros((0, 2)),
+            np.zeros(0, dtype=np.intp),
+            empty_b,
+            empty_b,
+            None,
+            f"no obstacle within rho_o = {params.rho_o} m of the robot: the local minimum "
+            "is not caused by an obstacle, Sec. 3.4 has no candidate",
+        )
+    if float(np.linalg.norm(g - p)) <= _MIN_DIST:
+        raise InvalidInputError("choose_temporary_target: the robot is already at its target")
+    cands = np.empty((2 * involved.size, 2))
+    source = np.repeat(involved, 2).astype(np.intp)
+    for k, j in enumerate(involved):
+        cands[2 * k], cands[2 * k + 1] = candidate_targets(p, g, obs[j], params.rho_o)
+    inside = np.asarray(polygon.contains(cands), dtype=bool)
+    dmin = np.min(np.linalg.norm(cands[:, None, :] - obs[None, :, :], axis=-1), axis=1)
+    feasible = inside & (dmin >= params.rho_o - tol)
+    relaxed = inside & (dmin > params.rho_c + tol)
+    to_c = np.linalg.norm(cands - c_o, axis=1)
+    for level, mask in (("thesis", feasible), ("relaxed", relaxed)):
+        if np.any(mask):
+            chosen = int(np.flatnonzero(mask)[np.argmin(to_c[mask])])
+            return TemporaryTargetChoice(
+                cands[chosen].copy(),
+                level,  # type: ignore[arg-type]
+                involved,
+                cands,
+                source,
+                feasible,
+                relaxed,
+                chosen,
+                None,
+            )
+    n_in = int(np.count_nonzero(inside))
+    return TemporaryTargetChoice(
+        None,
+        None,
+        involved,
+        cands,
+        source,
+        feasible,
+        relaxed,
+        None,
+        f"no feasible temporary target: of {cands.shape[0]} candidates, {n_in} lie inside the "
+        f"object and none of those is clear of every collision range rho_c = {params.rho_c} m",
+    )
