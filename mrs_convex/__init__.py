@@ -35,6 +35,8 @@ _EXPORTS: dict[str, str] = {
     "Event": "events",
     "robot_forces": "iapf",
     "transport_forces": "iapf",
+    "SafetyFilter": "safety",
+    "SafetyResult": "safety",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]
@@ -52,6 +54,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .geometry import ConvexPolygon, Obstacle
     from .iapf import robot_forces, transport_forces
     from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+    from .safety import SafetyFilter, SafetyResult
 
 
 def __getattr__(name: str) -> Any:

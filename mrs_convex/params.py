@@ -219,6 +219,13 @@ class SafetyParams(_Params):
     backend
         qpsolvers backend name (``"daqp"`` by default, chosen by measurement), or
         ``"cvxpy"`` for the cvxpy parameter problem.
+    fallback
+        Backend that re-solves a QP whose answer failed verification (``None``: none).
+    verify_tol
+        Largest violation of a constraint row or speed bound accepted in a backend's
+        answer, m/s (rows have unit normals; one step then errs by ``verify_tol * dt`` m).
+    slack_weight
+        Penalty on the balance-margin slack when the strict QP is infeasible, (m/s)^2.
     """
 
     enabled: bool = True
@@ -227,6 +234,9 @@ class SafetyParams(_Params):
     clearance: float | None = None
     balance_margin: float = 0.02
     backend: str = "daqp"
+    fallback: str | None = "daqp"
+    verify_tol: float = 1e-6
+    slack_weight: float = 1e4
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -241,3 +251,8 @@ class SafetyParams(_Params):
             raise InvalidInputError(
                 f"SafetyParams.backend must be a backend name, got {self.backend!r}"
             )
+        if self.fallback is not None and (not isinstance(self.fallback, str) or not self.fallback):
+            raise InvalidInputError(
+                f"SafetyParams.fallback must be a backend name or None, got {self.fallback!r}"
+            )
+        _check_positive(self, "verify_tol", "slack_weight")
