@@ -35,6 +35,9 @@ _EXPORTS: dict[str, str] = {
     "Event": "events",
     "robot_forces": "iapf",
     "transport_forces": "iapf",
+    "transport": "transport",
+    "TransportResult": "transport",
+    "mrs_temporary_target": "transport",
     "SafetyFilter": "safety",
     "SafetyResult": "safety",
 }
@@ -55,6 +58,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .iapf import robot_forces, transport_forces
     from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
     from .safety import SafetyFilter, SafetyResult
+    from .transport import TransportResult, mrs_temporary_target, transport
 
 
 def __getattr__(name: str) -> Any:

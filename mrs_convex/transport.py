@@ -1,0 +1,1031 @@
+"""Rigid-body transport of the object by the healthy robots, thesis ch. 4.
+
+After the reconfiguration (ch. 3) the healthy robots carry the object on as one rigid
+body (Sec. 4.1): every robot is a "steering wheel" and all move with one common
+velocity, the resultant IAPF force at the object's centroid (Eq. 4.1-4.3, computed by
+:func:`mrs_convex.iapf.transport_forces`), capped at ``v_max``. The object translates
+with the robots. Environment obstacles are lower than the robots (Sec. 3.3): they and
+the failed robots collide with the robots, never with the object, so only robot-obstacle
+centre distances matter.
+
+When the MRS is trapped at a local minimum of its field it takes a *temporary target for
+the whole MRS* found by the four steps of Sec. 4.2 (:func:`mrs_temporary_target`):
+
+1. involved obstacles: every obstacle with some robot inside its repulsive range rho_o;
+2. candidates: for every robot and every involved obstacle whose range it is in, the two
+   points P = Q_o +- rho_o u of Eq. 3.12, u perpendicular to the robot's direction to its
+   target (Eq. 3.13); since the robots move together, a robot's point maps to the
+   object's centroid as c_temp = c_o + (P - q_i);
+3. feasible: the candidates for which *every* robot, moved by P - q_i, lies outside the
+   repulsive ranges of all involved obstacles;
+4. best: the feasible candidate whose direction from c_o makes the largest acute angle
+   with the direction to the real target.
+
+The leg is run by :func:`transport`; its record is a :class:`TransportResult`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .events import Event
+from .exceptions import InvalidInputError
+from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin, obstacle_array
+from .iapf import candidate_targets, local_minimum_condition, transport_forces
+from .params import IAPFParams, MotionParams, SafetyParams
+
+__all__ = [
+    "TransportCandidate",
+    "TransportEscape",
+    "TransportResult",
+    "TransportTargetChoice",
+    "mrs_temporary_target",
+    "transport",
+]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Relative tolerance on "outside the repulsive range": the candidate P of Eq. 3.12 lies
+#: exactly on the range of the obstacle it was built from.
+_RANGE_TOL = 1e-9
+
+
+# ---------------------------------------------------------------------------------------
+# Sec. 4.2: the temporary target of the whole MRS
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TransportCandidate:
+    """One candidate temporary target of the MRS (Sec. 4.2, steps 2-3).
+
+    Attributes
+    ----------
+    robot
+        Thesis number of the robot the candidate was built from.
+    obstacle
+        Label of the involved obstacle it was built from.
+    point
+        P of Eq. 3.12, the robot's own temporary position (2,), m.
+    centroid
+        P mapped to the object's centroid, c_o + (P - q_i) (2,), m.
+    angle
+        Angle between c_temp - c_o and the direction to the real target, rad (pi when the
+        candidate does not move the centroid).
+    margin
+        Smallest distance of a moved robot to an involved obstacle minus rho_o, m
+        (>= 0 for a feasible candidate; how far it is from feasible otherwise).
+    feasible
+        Step 3: every moved robot is outside every involved obstacle's repulsive range,
+        no moved robot is inside any obstacle's collision range, and the centroid moves
+        by more than ``temp_tol``.
+    """
+
+    robot: int
+    obstacle: str
+    point: FloatArray
+    centroid: FloatArray
+    angle: float
+    margin: float
+    feasible: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able form."""
+        return {
+            "robot": self.robot,
+            "obstacle": self.obstacle,
+            "point": [float(x) for x in self.point],
+            "centroid": [float(x) for x in self.centroid],
+            "angle_deg": math.degrees(self.angle),
+            "margin": float(self.margin),
+            "feasible": bool(self.feasible),
+        }
+
+
+#: How the best candidate was picked: "acute" (the thesis rule), "obtuse" (no feasible
+#: candidate is acute: the feasible one closest to the target direction), "infeasible"
+#: (no candidate is feasible: the one that intrudes least into the involved ranges).
+SelectionRule = Literal["acute", "obtuse", "infeasible"]
+
+
+@dataclass(frozen=True)
+class TransportTargetChoice:
+    """The outcome of the four steps of Sec. 4.2.
+
+    Attributes
+    ----------
+    involved
+        Step 1: labels of the involved obstacles, in the order of ``obstacles``.
+    in_fields
+        Which robots are in which involved obstacle's range: thesis number -> labels.
+    candidates
+        Steps 2-3: every candidate, with its feasibility.
+    best
+        Step 4: the chosen candidate, or ``None`` when there is no candidate at all (no
+        robot is inside any repulsive range).
+    rule
+        How ``best`` was chosen (see :data:`SelectionRule`), or ``None``.
+    """
+
+    involved: tuple[str, ...]
+    in_fields: dict[int, tuple[str, ...]]
+    candidates: tuple[TransportCandidate, ...]
+    best: TransportCandidate | None
+    rule: SelectionRule | None
+
+    @property
+    def n_feasible(self) -> int:
+        """Number of feasible candidates (step 3)."""
+        return sum(c.feasible for c in self.candidates)
+
+
+def _angle(v: FloatArray, ref: FloatArray) -> float:
+    """Angle between ``v`` and unit vector ``ref``, rad (pi for a null ``v``)."""
+    nv = float(np.linalg.norm(v))
+    if nv <= 1e-12:
+        return math.pi
+    return math.acos(max(-1.0, min(1.0, float(v @ ref) / nv)))
+
+
+def mrs_temporary_target(
+    centroid: ArrayLike,
+    real_goal: ArrayLike,
+    robots: ArrayLike,
+    obstacles: Sequence[Obstacle],
+    params: IAPFParams,
+    *,
+    active_goal: ArrayLike | None = None,
+    robot_ids: Sequence[int] | None = None,
+    min_move: float = 0.0,
+) -> TransportTargetChoice:
+    """Temporary target of the whole MRS at a local minimum: the four steps of Sec. 4.2.
+
+    Step 2 uses Eq. 3.12-3.13 per robot and per involved obstacle whose repulsive range
+    that robot is in:
+
+    .. math::
+        P_{1,2} = Q_o \\pm \\rho_o \\hat{u}, \\qquad
+        \\hat{u} = \\frac{\\overrightarrow{Q_h Q_d}}{\\|\\overrightarrow{Q_h Q_d}\\|}
+        \\begin{bmatrix} 0 & 1 \\\\ -1 & 0 \\end{bmatrix}
+
+    where Q_d, the robot's target, is its spot in the formation at the active goal, so
+    that Q_h Q_d is the same vector c_d - c_o for every robot. A candidate P of robot i
+    moves the MRS by P - q_i, so it maps to the centroid as c_o + (P - q_i) (step 3 of
+    the thesis: "one temporary target position of one robot can map to all other
+    robots").
+
+    Step 3 keeps the candidates for which every moved robot is outside the repulsive
+    range of every involved obstacle (the thesis rule). Two checks are added: no moved
+    robot may be inside the collision range rho_c of *any* obstacle (arriving there is
+    a collision), and the centroid must move by more than ``min_move`` (a candidate that
+    is already reached frees nothing).
+
+    Step 4 takes the feasible candidate whose direction from c_o makes the largest acute
+    angle with the direction to the real target (the largest deviation that still makes
+    progress). Fallbacks, which the thesis does not cover: if no feasible candidate is
+    acute, the feasible one with the smallest angle (rule ``"obtuse"``); if none is
+    feasible, the candidate with the largest ``margin`` (least intrusion into the
+    involved ranges), ties broken by the step-4 rule (rule ``"infeasible"``). Ties keep
+    the first candidate in robot, obstacle, then P1-before-P2 order.
+
+    Parameters
+    ----------
+    centroid
+        Current object centroid c_o (2,), m.
+    real_goal
+        The real target of the centroid (2,), m: the reference direction of step 4.
+    robots
+        (n, 2) healthy robot positions, m.
+    obstacles
+        Environment obstacles and failed robots.
+    params
+        ``rho_o`` and ``rho_c`` are used (Table 4.1).
+    active_goal
+        The target the MRS is heading to (the real one, or a temporary one when it is
+        trapped again on the way); it sets u of Eq. 3.13. Defaults to ``real_goal``.
+    robot_ids
+        Thesis numbers of the rows of ``robots`` (default 1..n).
+    min_move
+        Candidates moving the centroid by ``min_move`` or less are infeasible, m.
+
+    Returns
+    -------
+    TransportTargetChoice
+    """
+    c = as_point(centroid, "centroid")
+    goal = as_point(real_goal, "real_goal")
+    act = goal if active_goal is None else as_point(active_goal, "active_goal")
+    q = as_points(robots, "robots", allow_empty=False)
+    ids = list(range(1, q.shape[0] + 1)) if robot_ids is None else [int(i) for i in robot_ids]
+    if len(ids) != q.shape[0]:
+        raise InvalidInputError(f"robot_ids has {len(ids)} entries for {q.shape[0]} robots")
+    obs = list(obstacles)
+    labels = [o.label for o in obs]
+    xy = obstacle_array(obs)
+    rho_o, rho_c = params.rho_o, params.rho_c
+
+    # Step 1: involved obstacles (some robot within rho_o).
+    if xy.shape[0]:
+        dist = np.linalg.norm(q[:, None, :] - xy[None, :, :], axis=-1)  # (n, m)
+    else:
+        dist = np.zeros((q.shape[0], 0))
+    in_range = dist <= rho_o
+    involved_idx = [j for j in range(len(obs)) if bool(np.any(in_range[:, j]))]
+    involved = tuple(labels[j] for j in involved_idx)
+    in_fields = {
+        ids[i]: tuple(labels[j] for j in involved_idx if in_range[i, j])
+        for i in range(q.shape[0])
+        if np.any(in_range[i, involved_idx])
+    }
+    if not involved_idx:
+        return TransportTargetChoice(involved, in_fields, (), None, None)
+
+    # Step 2: Eq. 3.12-3.13 for every (robot, involved obstacle in its range). Each
+    # robot's target is its spot at the active goal, so Q_h Q_d = active - c for all.
+    heading = act - c
+    if float(np.linalg.norm(heading)) <= 1e-9:  # at the active goal: the real direction
+        heading = goal - c
+    if float(np.linalg.norm(heading)) <= 1e-9:
+        heading = np.array([1.0, 0.0])
+    to_goal = goal - c
+    ref = to_goal / max(float(np.linalg.norm(to_goal)), 1e-12)
+    inv_xy = xy[involved_idx]
+
+    candidates: list[TransportCandidate] = []
+    for i in range(q.shape[0]):
+        for j in involved_idx:
+            if not in_range[i, j]:
+                continue
+            for p in candidate_targets(q[i], q[i] + heading, xy[j], rho_o):  # Eq. 3.12
+                shift = p - q[i]
+                moved = q + shift
+                # Step 3: every moved robot outside all involved ranges.
+                d_inv = np.linalg.norm(moved[:, None, :] - inv_xy[None, :, :], axis=-1)
+                margin = float(np.min(d_inv)) - rho_o
+                d_all = np.linalg.norm(moved[:, None, :] - xy[None, :, :], axis=-1)
+                feasible = (
+                    margin >= -_RANGE_TOL * rho_o
+                    and float(np.min(d_all)) > rho_c
+                    and float(np.linalg.norm(shift)) > min_move
+                )
+                candidates.append(
+                    TransportCandidate(
+                        robot=ids[i],
+                        obstacle=labels[j],
+                        point=p,
+                        centroid=c + shift,
+                        angle=_angle(shift, ref),
+                        margin=margin,
+                        feasible=feasible,
+                    )
+                )
+
+    # Step 4: the largest acute angle with the direction to the real target.
+    feasible = [cand for cand in candidates if cand.feasible]
+    acute = [cand for cand in feasible if cand.angle < math.pi / 2]
+    best: TransportCandidate
+    rule: SelectionRule
+    if acute:
+        best, rule = max(acute, key=lambda cand: cand.angle), "acute"
+    elif feasible:
+        best, rule = min(feasible, key=lambda cand: cand.angle), "obtuse"
+    else:
+
+        def score(cand: TransportCandidate) -> tuple[float, float]:
+            a = cand.angle
+            return (round(cand.margin, 9), a if a < math.pi / 2 else -a)
+
+        best, rule = max(candidates, key=score), "infeasible"
+    return TransportTargetChoice(involved, in_fields, tuple(candidates), best, rule)
+
+
+# ---------------------------------------------------------------------------------------
+# The transport leg
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TransportEscape:
+    """A temporary target the MRS took during a leg (Sec. 4.2).
+
+    Attributes
+    ----------
+    t
+        Mission time at which it was chosen, s.
+    centroid
+        The temporary target of the object's centroid (2,), m.
+    robot, obstacle, point
+        The robot, the involved obstacle and P (Eq. 3.12) it came from.
+    rule
+        How it was chosen (:data:`SelectionRule`).
+    involved
+        Labels of the involved obstacles at the local minimum.
+    n_candidates, n_feasible
+        How many candidates steps 2 and 3 produced.
+    reached_t
+        Mission time the reaching-temporary-target condition held, or ``None``.
+    """
+
+    t: float
+    centroid: FloatArray
+    robot: int
+    obstacle: str
+    point: FloatArray
+    rule: str
+    involved: tuple[str, ...]
+    n_candidates: int
+    n_feasible: int
+    reached_t: float | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able form."""
+        return {
+            "t": float(self.t),
+            "centroid": [float(x) for x in self.centroid],
+            "robot": self.robot,
+            "obstacle": self.obstacle,
+            "point": [float(x) for x in self.point],
+            "rule": self.rule,
+            "involved": list(self.involved),
+            "n_candidates": self.n_candidates,
+            "n_feasible": self.n_feasible,
+            "reached_t": None if self.reached_t is None else float(self.reached_t),
+        }
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+@dataclass
+class TransportResult:
+    """Record of one rigid-body transport leg (ch. 4).
+
+    Per-step arrays share the first axis T (one row per integration step, the state
+    *before* the step, plus the final state). Times are mission times (``t0 + k dt``).
+
+    Attributes
+    ----------
+    robot_ids
+        Thesis numbers of the robots, in row order.
+    t
+        (T,) mission times, s.
+    centroid
+        (T, 2) object centroid c_o, m.
+    robots
+        (T, n, 2) robot positions, m.
+    att
+        (T, 2) attraction at the centroid, Eq. 4.1, m/s.
+    rep
+        (T, n, 2) obstacle repulsion on each robot, Eq. 4.2, m/s.
+    total
+        (T, 2) resultant F_object, Eq. 4.3 (before the speed cap), m/s.
+    command
+        (T, 2) the common velocity actually applied (capped, then safety-filtered), m/s.
+    magnitude
+        (T,) |F_object| (uncapped), the curve of Fig. 4.3 / 5.4, m/s.
+    speed
+        (T,) |command|, m/s.
+    goal
+        (T, 2) the active goal of the centroid (temporary or real), m.
+    clearance
+        (T,) smallest robot-obstacle centre distance at each step (inf without
+        obstacles), m.
+    events
+        What happened (robot ``"mrs"``): local_minimum, temporary_target, escaped,
+        goal_reached, safety_relaxed, safety_hold, failure.
+    temporary_targets
+        The temporary targets taken, in order.
+    status
+        ``"reached"`` (the goal), ``"stopped"`` (paused at ``t_stop``; not a failure) or
+        ``"failed"``.
+    failure
+        Why the leg failed, or ``None``.
+    min_clearance
+        Smallest robot-obstacle centre distance over the run, m.
+    entered
+        Per robot (thesis number): obstacle label -> first mission time the robot was
+        inside that obstacle's repulsive range rho_o (t0 if it started inside).
+    real_goal
+        The real target of the centroid (2,), m.
+    polygon0
+        The object at the start of the leg.
+    escapes
+        Number of temporary targets taken.
+    safety_changed, safety_correction, safety_qp_time, safety_status
+        (T,) per step when the safety filter ran (else ``None``): whether it changed
+        the command, |u - u_nom| (m/s), QP time (s) and its status.
+    clearance_margin
+        (T,) ``clearance`` minus the collision range kept (``SafetyParams.clearance``
+        or rho_c), m.
+    """
+
+    robot_ids: tuple[int, ...]
+    t: FloatArray
+    centroid: FloatArray
+    robots: FloatArray
+    att: FloatArray
+    rep: FloatArray
+    total: FloatArray
+    command: FloatArray
+    magnitude: FloatArray
+    speed: FloatArray
+    goal: FloatArray
+    clearance: FloatArray
+    events: list[Event]
+    temporary_targets: list[TransportEscape]
+    status: Literal["reached", "stopped", "failed"]
+    failure: str | None
+    min_clearance: float
+    entered: dict[int, dict[str, float]]
+    real_goal: FloatArray
+    polygon0: ConvexPolygon
+    escapes: int
+    clearance_margin: FloatArray
+    safety_changed: NDArray[np.bool_] | None = None
+    safety_correction: FloatArray | None = None
+    safety_qp_time: FloatArray | None = None
+    safety_status: list[str] | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """True when the object's centroid reached the goal."""
+        return self.status == "reached"
+
+    @property
+    def stopped(self) -> bool:
+        """True when the leg paused at ``t_stop`` (a fault happened mid-leg)."""
+        return self.status == "stopped"
+
+    @property
+    def final_robots(self) -> FloatArray:
+        """(n, 2) robot positions at the end of the leg, m."""
+        return self.robots[-1].copy()
+
+    @property
+    def final_centroid(self) -> FloatArray:
+        """(2,) object centroid at the end of the leg, m."""
+        return self.centroid[-1].copy()
+
+    @property
+    def final_polygon(self) -> ConvexPolygon:
+        """The object at the end of the leg (the start polygon, translated)."""
+        return self.polygon_at(-1)
+
+    @property
+    def duration(self) -> float:
+        """Simulated length of the leg, s."""
+        return float(self.t[-1] - self.t[0])
+
+    def polygon_at(self, k: int) -> ConvexPolygon:
+        """The object at step ``k`` (it translates with the robots)."""
+        return self.polygon0.translated(self.centroid[k] - self.centroid[0])
+
+    def events_of(self, kind: str) -> list[Event]:
+        """The events of one kind, in order."""
+        return [e for e in self.events if e.kind == kind]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (every array as nested lists, full resolution)."""
+        out: dict[str, Any] = {
+            "robot_ids": list(self.robot_ids),
+            "status": self.status,
+            "success": self.success,
+            "failure": self.failure,
+            "escapes": self.escapes,
+            "min_clearance": self.min_clearance,
+            "real_goal": self.real_goal,
+            "polygon0": self.polygon0.vertices,
+            "final_polygon": self.final_polygon.vertices,
+            "final_robots": self.final_robots,
+            "entered": {str(k): v for k, v in self.entered.items()},
+            "events": [e.as_dict() for e in self.events],
+            "temporary_targets": [tt.as_dict() for tt in self.temporary_targets],
+            "params": self.params,
+        }
+        for name in (
+            "t",
+            "centroid",
+            "robots",
+            "att",
+            "rep",
+            "total",
+            "command",
+            "magnitude",
+            "speed",
+            "goal",
+            "clearance",
+            "clearance_margin",
+            "safety_changed",
+            "safety_correction",
+            "safety_qp_time",
+            "safety_status",
+        ):
+            out[name] = getattr(self, name)
+        return _jsonable(out)
+
+
+class _Stall:
+    """Second form of the local-minimum condition: no net progress over a window.
+
+    Over the last ``stall_time`` the centroid is stalled when the mean of its positions
+    in the second half of the window lies less than ``stall_dist / 2`` from the mean of
+    the first half. For a uniform motion that is "moved less than ``stall_dist`` in
+    ``stall_time``" (MotionParams), and averaging makes it blind to a chattering
+    oscillation of the explicit Euler step in a steep repulsive field.
+    """
+
+    def __init__(self, motion: MotionParams) -> None:
+        self.half = max(1, round(0.5 * motion.stall_time / motion.dt))
+        self.limit = 0.5 * motion.stall_dist
+        self.window: deque[FloatArray] = deque(maxlen=2 * self.half)
+
+    def reset(self) -> None:
+        self.window.clear()
+
+    def push(self, c: FloatArray) -> bool:
+        self.window.append(c.copy())
+        if len(self.window) < 2 * self.half:
+            return False
+        w = np.asarray(self.window)
+        shift = w[self.half :].mean(axis=0) - w[: self.half].mean(axis=0)
+        return float(np.linalg.norm(shift)) < self.limit
+
+
+def _validate_ids(robot_ids: Sequence[int] | None, n: int) -> tuple[int, ...]:
+    if robot_ids is None:
+        return tuple(range(1, n + 1))
+    try:
+        ids = list(robot_ids)
+    except TypeError as exc:
+        raise InvalidInputError(f"robot_ids must be a sequence of ints, got {robot_ids!r}") from exc
+    if len(ids) != n:
+        raise InvalidInputError(f"robot_ids has {len(ids)} entries for {n} robots: {ids}")
+    for i in ids:
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or i < 1:
+            raise InvalidInputError(
+                f"robot_ids must be thesis numbers (ints >= 1), got {i!r} in {ids}"
+            )
+    if len(set(ids)) != n:
+        raise InvalidInputError(f"robot_ids must be distinct, got {ids}")
+    return tuple(int(i) for i in ids)
+
+
+def _validate_obstacles(obstacles: Sequence[Obstacle]) -> list[Obstacle]:
+    try:
+        obs = list(obstacles)
+    except TypeError as exc:
+        raise InvalidInputError(
+            f"obstacles must be a sequence of geometry.Obstacle, got {obstacles!r}"
+        ) from exc
+    for k, o in enumerate(obs):
+        if not isinstance(o, Obstacle):
+            raise InvalidInputError(f"obstacles[{k}] must be a geometry.Obstacle, got {o!r}")
+    labels = [o.label for o in obs]
+    dup = sorted({lab for lab in labels if labels.count(lab) > 1})
+    if dup:
+        raise InvalidInputError(f"obstacle labels must be unique; repeated: {dup}")
+    return obs
+
+
+def _check_type(value: Any, cls: type, name: str) -> None:
+    if not isinstance(value, cls):
+        raise InvalidInputError(f"{name} must be a {cls.__name__} or None, got {value!r}")
+
+
+def transport(
+    polygon: ConvexPolygon,
+    robots: ArrayLike,
+    goal: ArrayLike,
+    obstacles: Sequence[Obstacle] = (),
+    *,
+    iapf: IAPFParams | None = None,
+    motion: MotionParams | None = None,
+    safety: SafetyParams | None = None,
+    robot_ids: Sequence[int] | None = None,
+    t0: float = 0.0,
+    t_stop: float | None = None,
+) -> TransportResult:
+    """Carry the object as one rigid body to ``goal`` (thesis ch. 4).
+
+    Every step (explicit Euler, ``motion.dt``):
+
+    1. F_object = k_att (c_d - c_o) + sum_i F_rep,h_i(q_h_i), Eq. 4.1-4.3, with rho_att
+       of Eq. 4.2 measured from each robot to its own spot at the active goal
+       (:func:`mrs_convex.iapf.transport_forces`);
+    2. the common velocity is F_object capped at v_max ("This force provides the
+       velocity command for the MRS", Sec. 4.1), then, when ``safety`` is enabled,
+       passed through :meth:`mrs_convex.safety.SafetyFilter.filter_transport`;
+    3. all robots and the object translate by ``v dt``.
+
+    Conditions checked at every step, in this order:
+
+    * reaching the final target: |c_o - goal| < ``motion.goal_tol`` -> ``goal_reached``;
+    * reaching the temporary target: |c_o - c_temp| < ``motion.temp_tol`` -> ``escaped``
+      and the real goal is restored;
+    * collision: a robot closer than rho_c to an obstacle centre -> failure;
+    * local minimum (Sec. 3.6 applied to the MRS), away from the real goal: either
+      |F_object| < ``motion.force_tol`` or the centroid stalled (moved less than
+      ``motion.stall_dist`` over ``motion.stall_time``, window-averaged); with some
+      robot inside a repulsive range it raises ``local_minimum`` and
+      :func:`mrs_temporary_target` picks a temporary target (``temporary_target``),
+      also when the MRS is trapped again on the way to a temporary target. More than
+      ``motion.max_escapes`` temporary targets, a trap with no robot in any repulsive
+      range, or a leg longer than ``motion.max_time`` fail the leg;
+    * ``t_stop``: the leg pauses (status ``"stopped"``), it does not fail.
+
+    Parameters
+    ----------
+    polygon
+        The object at its current place.
+    robots
+        (n, 2) positions of the healthy robots under it, n >= 3 (Sec. 4.1: n - m >= 3), m.
+    goal
+        Target c_d of the object's centroid (2,), m.
+    obstacles
+        Environment obstacles and failed robots (``geometry.Obstacle``), unique labels.
+    iapf
+        IAPF parameters; default Table 4.1 (:meth:`IAPFParams.transport`).
+    motion
+        Time step and conditions; default :class:`MotionParams()`.
+    safety
+        QP safety layer settings; ``None`` or ``enabled=False`` runs the thesis's IAPF.
+    robot_ids
+        Thesis numbers of the rows of ``robots`` (default 1..n).
+    t0
+        Mission time at the start of the leg, s.
+    t_stop
+        Mission time at which the leg pauses (a fault happens), s; ``None`` for none.
+
+    Returns
+    -------
+    TransportResult
+
+    Raises
+    ------
+    InvalidInputError
+        A robot outside the object, a non-finite goal, fewer than 3 robots, robots that
+        do not hold the centroid in their convex hull, coinciding robots, a robot
+        starting inside an obstacle's collision range, bad parameters or ids.
+    """
+    if not isinstance(polygon, ConvexPolygon):
+        raise InvalidInputError(f"polygon must be a geometry.ConvexPolygon, got {polygon!r}")
+    q0 = as_points(robots, "robots", allow_empty=False)
+    n = q0.shape[0]
+    if n < 3:
+        raise InvalidInputError(
+            f"robots: at least 3 healthy robots are needed to balance the object "
+            f"(Sec. 4.1, n - m >= 3), got {n}"
+        )
+    ids = _validate_ids(robot_ids, n)
+    c_goal = as_point(goal, "goal")
+    obs = _validate_obstacles(obstacles)
+    iapf = IAPFParams.transport() if iapf is None else iapf
+    motion = MotionParams() if motion is None else motion
+    _check_type(iapf, IAPFParams, "iapf")
+    _check_type(motion, MotionParams, "motion")
+    if safety is not None:
+        _check_type(safety, SafetyParams, "safety")
+    if isinstance(t0, bool) or not isinstance(t0, int | float) or not math.isfinite(t0):
+        raise InvalidInputError(f"t0 must be a finite number, got {t0!r}")
+    if t_stop is not None and (
+        isinstance(t_stop, bool)
+        or not isinstance(t_stop, int | float)
+        or not math.isfinite(t_stop)
+        or t_stop < t0
+    ):
+        raise InvalidInputError(
+            f"t_stop must be None or a finite time >= t0 ({t0}), got {t_stop!r}"
+        )
+
+    inside = polygon.contains(q0)
+    if not np.all(inside):
+        k = int(np.argmin(inside))
+        raise InvalidInputError(
+            f"robots: robot {ids[k]} at {q0[k].tolist()} is outside the object "
+            f"(boundary distance {float(polygon.boundary_distance(q0[k])):.4g} m)"
+        )
+    gaps = np.linalg.norm(q0[:, None, :] - q0[None, :, :], axis=-1) + np.eye(n)
+    if np.min(gaps) <= 1e-9:
+        a, b = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
+        raise InvalidInputError(
+            f"robots: robots {ids[a]} and {ids[b]} coincide at {q0[a].tolist()}"
+        )
+    c0 = polygon.centroid.copy()
+    if hull_margin(c0, q0) < -1e-9:
+        raise InvalidInputError(
+            f"robots: the robots do not hold the object's centroid {c0.tolist()} inside their "
+            "convex hull, so they cannot balance it"
+        )
+    xy = obstacle_array(obs)
+    labels = [o.label for o in obs]
+    if xy.shape[0]:
+        d0 = np.linalg.norm(q0[:, None, :] - xy[None, :, :], axis=-1)
+        if np.min(d0) < iapf.rho_c:
+            i, j = np.unravel_index(int(np.argmin(d0)), d0.shape)
+            raise InvalidInputError(
+                f"robots: robot {ids[i]} starts {d0[i, j]:.4g} m from obstacle {labels[j]!r}, "
+                f"inside its collision range rho_c = {iapf.rho_c} m"
+            )
+
+    use_safety = safety is not None and safety.enabled
+    filt = None
+    if use_safety:
+        from .safety import SafetyFilter  # lazy: qpsolvers is loaded only when needed
+
+        filt = SafetyFilter(safety, iapf, motion.dt)
+    keep = iapf.rho_c if safety is None or safety.clearance is None else safety.clearance
+
+    dt = motion.dt
+    offsets = q0 - c0  # the formation, rigid
+    c = c0.copy()
+    active = c_goal.copy()
+    temp: TransportEscape | None = None
+    stall = _Stall(motion)
+    events: list[Event] = []
+    temps: list[TransportEscape] = []
+    entered: dict[int, dict[str, float]] = {i: {} for i in ids}
+    rec: dict[str, list[Any]] = {
+        k: []
+        for k in (
+            "t",
+            "c",
+            "q",
+            "att",
+            "rep",
+            "total",
+            "cmd",
+            "goal",
+            "clear",
+            "s_changed",
+            "s_corr",
+            "s_time",
+            "s_status",
+        )
+    }
+    status: Literal["reached", "stopped", "failed"] | None = None
+    failure: str | None = None
+    escapes = 0
+    prev_safety = "ok"
+    k = 0
+    max_steps = math.ceil(motion.max_time / dt - 1e-9)
+
+    def fail(t: float, reason: str, by: tuple[str, ...] = ()) -> None:
+        nonlocal status, failure
+        status, failure = "failed", reason
+        events.append(Event("failure", "mrs", t, by, {"reason": reason}))
+        logger.warning("transport failed at t=%.3f s: %s", t, reason)
+
+    while True:
+        t = t0 + k * dt
+        q = c + offsets
+        f = transport_forces(c, active, q, xy, iapf)
+        if xy.shape[0]:
+            dist = np.linalg.norm(q[:, None, :] - xy[None, :, :], axis=-1)
+            clear = float(np.min(dist))
+            for i, j in zip(*np.nonzero(dist <= iapf.rho_o), strict=True):
+                entered[ids[i]].setdefault(labels[j], t)
+        else:
+            dist = np.zeros((n, 0))
+            clear = math.inf
+        to_goal = float(np.linalg.norm(c_goal - c))
+        cmd = f.command
+        s_res = None
+
+        # Conditions (Sec. 3.6 applied to the MRS).
+        if to_goal < motion.goal_tol:
+            status = "reached"
+            events.append(
+                Event("goal_reached", "mrs", t, (), {"centroid": c.tolist(), "error": to_goal})
+            )
+            cmd = np.zeros(2)
+        elif temp is not None and float(np.linalg.norm(active - c)) < motion.temp_tol:
+            temp = _reached(temp, t)
+            temps[-1] = temp
+            events.append(
+                Event(
+                    "escaped",
+                    "mrs",
+                    t,
+                    temp.involved,
+                    {"temporary_target": temp.centroid.tolist(), "centroid": c.tolist()},
+                )
+            )
+            logger.info("transport: temporary target reached at t=%.3f s", t)
+            temp, active = None, c_goal.copy()
+            stall.reset()
+            f = transport_forces(c, active, q, xy, iapf)
+            cmd = f.command
+        if status is None and xy.shape[0] and clear < iapf.rho_c:
+            i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+            fail(
+                t,
+                f"collision: robot {ids[i]} is {clear:.4g} m from obstacle {labels[j]!r} "
+                f"(collision range rho_c = {iapf.rho_c} m)",
+                (labels[j],),
+            )
+        if status is None:
+            stalled = stall.push(c)
+            weak = local_minimum_condition(f.total, c, c_goal, motion)
+            if weak or stalled:
+                choice = mrs_temporary_target(
+                    c,
+                    c_goal,
+                    q,
+                    obs,
+                    iapf,
+                    active_goal=active,
+                    robot_ids=ids,
+                    min_move=motion.temp_tol,
+                )
+                events.append(
+                    Event(
+                        "local_minimum",
+                        "mrs",
+                        t,
+                        choice.involved,
+                        {
+                            "condition": "force" if weak else "stall",
+                            "force": f.magnitude,
+                            "centroid": c.tolist(),
+                            "robots_in_fields": {
+                                str(r): list(v) for r, v in choice.in_fields.items()
+                            },
+                        },
+                    )
+                )
+                logger.info(
+                    "transport: local minimum at t=%.3f s (|F| = %.3g), involved %s",
+                    t,
+                    f.magnitude,
+                    choice.involved,
+                )
+                if choice.best is None:
+                    fail(t, "trapped with no robot inside any repulsive range (nothing to escape)")
+                elif escapes >= motion.max_escapes:
+                    fail(
+                        t,
+                        f"trapped: local minimum after {escapes} temporary targets "
+                        f"(max_escapes = {motion.max_escapes})",
+                        choice.involved,
+                    )
+                else:
+                    b = choice.best
+                    escapes += 1
+                    temp = TransportEscape(
+                        t=t,
+                        centroid=b.centroid.copy(),
+                        robot=b.robot,
+                        obstacle=b.obstacle,
+                        point=b.point.copy(),
+                        rule=choice.rule or "",
+                        involved=choice.involved,
+                        n_candidates=len(choice.candidates),
+                        n_feasible=choice.n_feasible,
+                    )
+                    temps.append(temp)
+                    active = b.centroid.copy()
+                    stall.reset()
+                    events.append(
+                        Event(
+                            "temporary_target",
+                            "mrs",
+                            t,
+                            (b.obstacle,),
+                            {
+                                "centroid_target": b.centroid.tolist(),
+                                "robot": b.robot,
+                                "obstacle": b.obstacle,
+                                "point": b.point.tolist(),
+                                "angle_deg": math.degrees(b.angle),
+                                "rule": choice.rule,
+                                "candidates": len(choice.candidates),
+                                "feasible": choice.n_feasible,
+                            },
+                        )
+                    )
+                    if choice.rule != "acute":
+                        logger.warning(
+                            "transport: temporary target chosen by fallback rule %r", choice.rule
+                        )
+                    f = transport_forces(c, active, q, xy, iapf)
+                    cmd = f.command
+        if status is None and t_stop is not None and t >= t_stop - 1e-12:
+            status = "stopped"
+            cmd = np.zeros(2)
+        if status is None and k >= max_steps:
+            fail(t, f"time limit: the goal was not reached in max_time = {motion.max_time} s")
+        if status is None and filt is not None:
+            s_res = filt.filter_transport(q, cmd, xy)
+            cmd = np.asarray(s_res.command, dtype=float)
+            if s_res.status != "ok" and s_res.status != prev_safety:
+                kind = "safety_hold" if s_res.status == "hold" else "safety_relaxed"
+                events.append(Event(kind, "mrs", t, (), {"reason": s_res.reason}))
+                logger.info("transport: safety %s at t=%.3f s: %s", s_res.status, t, s_res.reason)
+            if s_res.changed:
+                logger.debug(
+                    "transport: safety changed the command at t=%.3f s by %.3g m/s "
+                    "(QP %.2g s, clearance margin %.3g m)",
+                    t,
+                    s_res.correction,
+                    s_res.qp_time,
+                    clear - keep,
+                )
+            prev_safety = s_res.status
+
+        rec["t"].append(t)
+        rec["c"].append(c.copy())
+        rec["q"].append(q)
+        rec["att"].append(f.att)
+        rec["rep"].append(f.rep)
+        rec["total"].append(f.total)
+        rec["cmd"].append(np.asarray(cmd, dtype=float).copy())
+        rec["goal"].append(active.copy())
+        rec["clear"].append(clear)
+        if filt is not None:
+            rec["s_changed"].append(bool(s_res.changed) if s_res is not None else False)
+            rec["s_corr"].append(float(s_res.correction) if s_res is not None else 0.0)
+            rec["s_time"].append(float(s_res.qp_time) if s_res is not None else 0.0)
+            rec["s_status"].append(str(s_res.status) if s_res is not None else "none")
+        if status is not None:
+            break
+        c = c + cmd * dt  # explicit Euler; the robots and the object translate together
+        k += 1
+
+    arr_t = np.asarray(rec["t"], dtype=float)
+    total = np.asarray(rec["total"], dtype=float)
+    command = np.asarray(rec["cmd"], dtype=float)
+    clearance = np.asarray(rec["clear"], dtype=float)
+    result = TransportResult(
+        robot_ids=ids,
+        t=arr_t,
+        centroid=np.asarray(rec["c"], dtype=float),
+        robots=np.asarray(rec["q"], dtype=float),
+        att=np.asarray(rec["att"], dtype=float),
+        rep=np.asarray(rec["rep"], dtype=float).reshape(-1, n, 2),
+        total=total,
+        command=command,
+        magnitude=np.linalg.norm(total, axis=1),
+        speed=np.linalg.norm(command, axis=1),
+        goal=np.asarray(rec["goal"], dtype=float),
+        clearance=clearance,
+        events=events,
+        temporary_targets=temps,
+        status=status,
+        failure=failure,
+        min_clearance=float(np.min(clearance)),
+        entered=entered,
+        real_goal=c_goal,
+        polygon0=polygon,
+        escapes=escapes,
+        clearance_margin=clearance - keep,
+        safety_changed=np.asarray(rec["s_changed"], dtype=bool) if filt is not None else None,
+        safety_correction=np.asarray(rec["s_corr"], dtype=float) if filt is not None else None,
+        safety_qp_time=np.asarray(rec["s_time"], dtype=float) if filt is not None else None,
+        safety_status=list(rec["s_status"]) if filt is not None else None,
+        params={
+            "iapf": iapf.as_dict(),
+            "motion": motion.as_dict(),
+            "safety": None if safety is None else safety.as_dict(),
+        },
+    )
+    logger.info(
+        "transport: %s after %.3f s, %d escape(s), min clearance %.3f m",
+        status,
+        result.duration,
+        escapes,
+        result.min_clearance,
+    )
+    return result
+
+
+def _reached(temp: TransportEscape, t: float) -> TransportEscape:
+    return TransportEscape(
+        t=temp.t,
+        centroid=temp.centroid,
+        robot=temp.robot,
+        obstacle=temp.obstacle,
+        point=temp.point,
+        rule=temp.rule,
+        involved=temp.involved,
+        n_candidates=temp.n_candidates,
+        n_feasible=temp.n_feasible,
+        reached_t=t,
+    )
