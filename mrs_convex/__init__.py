@@ -33,6 +33,8 @@ _EXPORTS: dict[str, str] = {
     "MotionParams": "params",
     "SafetyParams": "params",
     "Event": "events",
+    "solve_formation": "formation",
+    "FormationResult": "formation",
     "robot_forces": "iapf",
     "transport_forces": "iapf",
     "transport": "transport",
@@ -54,6 +56,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         ScenarioError,
         SolverError,
     )
+    from .formation import FormationResult, solve_formation
     from .geometry import ConvexPolygon, Obstacle
     from .iapf import robot_forces, transport_forces
     from .params import FormationParams, IAPFParams, MotionParams, SafetyParams

@@ -1,0 +1,244 @@
+"""Optimal formation of the robots under the object (thesis Sec. 2.2 and 3.1).
+
+:func:`solve_formation` maximises Eq. 2.1 subject to Eq. 2.8, 2.10, 2.11 (and Eq. 3.1
+for faulty robots): Eq. 2.12, or Eq. 3.2 in reconfiguration.
+
+Methods and backends
+--------------------
+``method="scp"`` (default)
+    Sequential convex programming (:mod:`.scp`). ``backend`` picks the subproblem
+    solver: ``"qpsolvers:<name>"`` (numpy matrices through qpsolvers; default
+    ``"qpsolvers:daqp"``, the fastest measured) or ``"cvxpy:<SOLVER>"`` (one DPP cvxpy
+    Problem re-solved; ``"cvxpy"`` alone means ``"cvxpy:CLARABEL"``). A bare solver name
+    resolves to qpsolvers first, then cvxpy.
+``method="slsqp"``
+    scipy SLSQP on the exact nonconvex problem, the thesis's SQP (:mod:`.sqp`);
+    backend ``"scipy:SLSQP"`` (the only one).
+
+Starts
+------
+``starts=None`` is the *quality* default, :func:`default_starts` (n): 10 starts up to
+20 robots, fewer for large teams (3 at n = 100) so that n = 100 solves in about a
+second. ``starts=k`` runs exactly ``k`` starts. The start set is deterministic
+(:func:`~.problem.structured_starts`: scaled/rotated copies of the object's shape and of
+a circle about c_o, nested rings, then random formations from ``seed``); with
+``initial=``, the given positions are start 0 (labelled ``"initial"``). The result's
+``start`` names the winner.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..exceptions import InfeasibleError, InvalidInputError, SolverError
+from ..geometry import ConvexPolygon, as_points
+from ..params import FormationParams
+from .problem import (
+    VERIFY_TOL,
+    FormationProblem,
+    FormationResult,
+    constraint_residuals,
+    formation_objective,
+    packing_bound,
+    structured_starts,
+)
+
+__all__ = [
+    "FormationProblem",
+    "FormationResult",
+    "constraint_residuals",
+    "default_starts",
+    "formation_objective",
+    "packing_bound",
+    "solve_formation",
+]
+
+log = logging.getLogger(__name__)
+
+METHODS = ("scp", "slsqp")
+
+
+def default_starts(n_robots: int) -> int:
+    """The quality default number of starts for ``n_robots`` robots.
+
+    10 starts for n <= 20 (measured: >= 0.999 of the 30-start SLSQP optimum on the
+    benchmark instances at n = 12), then ``ceil(200 / n)`` clamped to [3, 10].
+    """
+    if n_robots <= 20:
+        return 10
+    return int(min(10, max(3, math.ceil(200 / n_robots))))
+
+
+def solve_formation(
+    polygon: ConvexPolygon | ArrayLike,
+    n_robots: int,
+    *,
+    faulty: ArrayLike | None = None,
+    params: FormationParams | None = None,
+    method: str = "scp",
+    backend: str | None = None,
+    starts: int | None = None,
+    seed: int = 0,
+    initial: ArrayLike | None = None,
+) -> FormationResult:
+    """Optimal formation of ``n_robots`` robots under ``polygon`` (Eq. 2.12 / 3.2).
+
+    Parameters
+    ----------
+    polygon
+        The object: a :class:`~mrs_convex.geometry.ConvexPolygon` or (k, 2) vertices, m.
+    n_robots
+        Number of robots to place (the healthy ones, in reconfiguration), >= 3.
+    faulty
+        (m, 2) positions of faulty robots, fixed obstacles at distance >= d_r (Eq. 3.1).
+    params
+        :class:`~mrs_convex.params.FormationParams` (Table 2.1 by default): d_r, w,
+        margin (inward distance from the boundary, 0 = Eq. 2.8).
+    method
+        ``"scp"`` (sequential convex programming, default) or ``"slsqp"`` (the
+        thesis's SQP, the baseline).
+    backend
+        For ``"scp"``: ``"qpsolvers:<name>"`` (default ``"qpsolvers:daqp"``) or
+        ``"cvxpy:<SOLVER>"`` (e.g. ``"cvxpy:CLARABEL"``). For ``"slsqp"``: ``None`` or
+        ``"scipy:SLSQP"``.
+    starts
+        Number of starts; ``None`` = :func:`default_starts` (quality mode).
+    seed
+        Seed of the random starts (the result is deterministic given it).
+    initial
+        (n, 2) starting positions (reconfiguration: the survivors' current positions),
+        used as start 0. They need not satisfy Eq. 2.11: feasibility is restored first.
+
+    Returns
+    -------
+    FormationResult
+        The best verified formation over all starts; ``objective`` is Eq. 2.1 (being
+        maximised), ``max_violation`` the independent residual (<= 1e-6 m).
+
+    Raises
+    ------
+    InvalidInputError
+        Bad polygon, count, array shape, method, backend, starts or seed.
+    InfeasibleError
+        Fewer than 3 robots; more robots than fit at d_r (packing bound); faulty robots
+        or the margin leave no room; or no start reached a feasible formation. The
+        message names n, d_r and the object's size.
+    SolverError
+        The backend failed on every start (the message names the backend).
+    """
+    t_start = time.perf_counter()
+    if not isinstance(method, str) or method.lower() not in METHODS:
+        raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
+    method = method.lower()
+    if starts is not None and (
+        isinstance(starts, bool) or not isinstance(starts, int | np.integer) or starts < 1
+    ):
+        raise InvalidInputError(f"starts must be a positive integer or None, got {starts!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise InvalidInputError(f"seed must be a non-negative integer, got {seed!r}")
+    problem = FormationProblem.create(polygon, n_robots, faulty=faulty, params=params)
+    n = problem.n
+    q_init = None
+    if initial is not None:
+        q_init = as_points(initial, "initial")
+        if q_init.shape[0] != n:
+            raise InvalidInputError(
+                f"initial must have shape ({n}, 2) for n_robots = {n}, got {q_init.shape}"
+            )
+    count = default_starts(n) if starts is None else int(starts)
+    start_list = structured_starts(problem, count - (q_init is not None), seed=int(seed))
+    if q_init is not None:
+        start_list.insert(0, ("initial", q_init))
+    start_list = start_list[:count]
+
+    if method == "scp":
+        from .scp import make_subproblem, scp_from_start
+
+        t0 = time.perf_counter()
+        sub = make_subproblem(problem, backend)
+        backend_name = sub.name
+        build0 = time.perf_counter() - t0 - sub.times.build  # construction outside times
+        runs = []
+        for label, q0 in start_list:
+            run = scp_from_start(problem, q0, sub)
+            runs.append((label, run))
+        times = {
+            "build": sub.times.build + max(build0, 0.0),
+            "solve": sub.times.solve,
+        }
+    else:
+        from .sqp import BACKEND, slsqp_from_start
+
+        if backend not in (None, BACKEND, "scipy", "SLSQP", "slsqp"):
+            raise InvalidInputError(
+                f"method 'slsqp' has the single backend {BACKEND!r}, got {backend!r}"
+            )
+        backend_name = BACKEND
+        runs = []
+        solve_t = 0.0
+        for label, q0 in start_list:
+            run = slsqp_from_start(problem, q0)
+            solve_t += run.solve_time
+            runs.append((label, run))
+        times = {"build": 0.0, "solve": solve_t}
+
+    summary: list[dict[str, Any]] = []
+    best: tuple[float, str, Any] | None = None
+    for label, run in runs:
+        viol = None if run.positions is None else problem.max_violation(run.positions)
+        ok = viol is not None and viol <= VERIFY_TOL
+        summary.append(
+            {
+                "start": label,
+                "objective": float(run.objective) if ok else None,
+                "iterations": int(run.iterations),
+                "status": run.status,
+                "verified": bool(ok),
+            }
+        )
+        if ok and (best is None or run.objective > best[0] + 1e-12):
+            best = (run.objective, label, run)
+    if best is None:
+        reasons = sorted({s["status"] for s in summary})
+        backend_failed = [r for r in reasons if "failed" in r and "restoration" not in r]
+        msg = (
+            f"no feasible formation found from {len(runs)} start(s) for n = {n} robots at "
+            f"d_r = {problem.params.d_r} m (object {problem.size_text}; "
+            f"{len(problem.faulty)} faulty robot(s)); start outcomes: {reasons}"
+        )
+        if backend_failed and all("backend_failed" in s["status"] for s in summary):
+            raise SolverError(msg, backend=backend_name)
+        raise InfeasibleError(msg)
+    _, label, run = best
+    q = np.asarray(run.positions, dtype=float)
+    residuals = constraint_residuals(q, problem)
+    total = time.perf_counter() - t_start
+    times["total"] = total
+    log.info(
+        "formation n=%d %s/%s: objective %.6g from start %s in %.3f s",
+        n,
+        method,
+        backend_name,
+        run.objective,
+        label,
+        total,
+    )
+    return FormationResult(
+        positions=q,
+        objective=formation_objective(q, problem.centroid, problem.params.w),
+        max_violation=max(residuals.values()),
+        iterations=int(run.iterations),
+        status=run.status,
+        method=method,
+        backend=backend_name,
+        start=label,
+        times=times,
+        residuals=residuals,
+        starts=summary,
+    )

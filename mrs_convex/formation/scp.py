@@ -1,0 +1,674 @@
+"""Sequential convex programming (SCP) for the optimal formation, Eq. 2.12 / 3.2.
+
+Each iteration solves, for a step ``d = q - q_k`` of all robots,
+
+.. math::
+
+    \\min_d\\; -\\nabla f(q_k)^\\top d + \\tfrac{\\rho}{2} \\|d\\|^2
+    \\quad\\text{s.t.}\\quad
+    \\begin{cases}
+      N (q_{k,i} + d_i) \\ge e + \\text{margin} & \\text{half-planes, Eq. 2.8 (exact)}\\\\
+      u_{ab}^\\top (q_{k,a} + d_a - q_{k,b} - d_b) \\ge d_r & \\text{Eq. 2.10, linearised}\\\\
+      u_{aj}^\\top (q_{k,a} + d_a - q_{sf_j}) \\ge d_r & \\text{Eq. 3.1, linearised}\\\\
+      \\textstyle\\sum_i (q_{k,i} + d_i) = n\\, c_o & \\text{Eq. 2.11 (exact)}\\\\
+      -\\Delta \\le d \\le \\Delta & \\text{trust region}
+    \\end{cases}
+
+with ``u`` the unit vector between the iterates. Because the norm is convex,
+``||x|| >= u^T x`` for a unit ``u``: the linearised distance constraints are inner
+approximations, so every solution of the subproblem is feasible for the true problem
+(up to the QP solver's tolerance, which the residual check of every iterate catches).
+``f`` is Eq. 2.1 (maximised); its gradient follows the current angular order, and steps
+are accepted or rejected on the true objective (:func:`~.problem.formation_objective`).
+``rho = max|grad f| / Delta`` ties the proximal term to the box.
+
+Pruning: a robot moves at most ``sqrt(2) Delta`` per step, so a pair farther apart than
+``d_r + 2 sqrt(2) Delta`` (a half-plane with slack above ``sqrt(2) Delta``) cannot become
+active and is left out of the subproblem. That keeps n = 100 fast.
+
+Starting points need not be feasible: the first subproblem is the projection
+``min ||d||^2`` onto the convexified feasible set (no trust region), with constraint
+generation for the pairs it left out. Reconfiguration (Eq. 3.2) starts from the
+survivors' positions, whose mean is no longer c_o; this step restores feasibility.
+
+Two subproblem backends with the same mathematics:
+
+* ``"qpsolvers:<name>"`` -- numpy matrices through :func:`qpsolvers.solve_qp`
+  (``daqp``, ``quadprog``, ``osqp``, ``clarabel``, ``proxqp``, ``piqp``, ``highs``,
+  ``scs``, ``ecos``; whichever are installed). ``qpsolvers:daqp`` is the default.
+* ``"cvxpy:<SOLVER>"`` -- a cvxpy Problem built once with Parameters (DPP) and re-solved
+  (``CLARABEL`` by default; ``OSQP``, ``SCS``, ``ECOS``, ``PIQP``, ``PROXQP``, ``DAQP``...).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..exceptions import InvalidInputError, SolverError
+from .problem import FormationProblem, formation_objective, objective_gradient
+
+__all__ = [
+    "CvxpySubproblem",
+    "QpsolversSubproblem",
+    "ScpRun",
+    "available_backends",
+    "make_subproblem",
+    "resolve_backend",
+    "scp_from_start",
+]
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Default backend of ``method="scp"`` (measured fastest, see ``mrs-convex bench formation``).
+DEFAULT_SCP_BACKEND = "qpsolvers:daqp"
+#: Iterates must satisfy every constraint to this tolerance (m) to be accepted.
+ITERATE_TOL = 1e-7
+_SQRT2 = math.sqrt(2.0)
+
+# qpsolvers backends that take dense matrices; the others get scipy.sparse CSC.
+_DENSE = {"daqp", "quadprog", "proxqp", "qpoases", "cvxopt", "qpalm", "hpipm", "qpswift"}
+# Tight settings so that the returned steps verify (loose defaults leave 1e-4 violations).
+_QPSOLVERS_OPTS: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 40000, "polish": True},
+    "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
+    "clarabel": {"tol_feas": 1e-10, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10},
+    "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
+    "proxqp": {"eps_abs": 1e-10},
+    "ecos": {"feastol": 1e-10, "abstol": 1e-10, "reltol": 1e-10},
+}
+_CVXPY_OPTS: dict[str, dict[str, Any]] = {
+    "OSQP": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 40000, "polish": True},
+    "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
+    "CLARABEL": {"tol_feas": 1e-10, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10},
+    "ECOS": {"feastol": 1e-10, "abstol": 1e-10, "reltol": 1e-10},
+    "PIQP": {"eps_abs": 1e-10, "eps_rel": 1e-10},
+}
+# Amount (m) by which linearised inequalities are tightened, so that a solver tolerance
+# does not leave a true violation (larger for the first-order solvers).
+_BACKOFF = {"osqp": 1e-8, "scs": 1e-8}
+
+
+# -- backend naming ------------------------------------------------------------------------
+def available_backends() -> dict[str, list[str]]:
+    """Installed subproblem backends: ``{"qpsolvers": [...], "cvxpy": [...]}``."""
+    out: dict[str, list[str]] = {"qpsolvers": [], "cvxpy": []}
+    try:
+        import qpsolvers
+
+        out["qpsolvers"] = sorted(qpsolvers.available_solvers)
+    except ImportError:  # pragma: no cover - qpsolvers is a dependency
+        pass
+    try:
+        import cvxpy as cp
+
+        qp_capable = {"CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP", "MOSEK",
+                      "GUROBI", "CPLEX", "XPRESS", "CVXOPT", "QOCO"}  # fmt: skip
+        out["cvxpy"] = sorted(s for s in cp.installed_solvers() if s in qp_capable)
+    except ImportError:  # pragma: no cover - cvxpy is a dependency
+        pass
+    return out
+
+
+def resolve_backend(backend: str | None) -> tuple[str, str]:
+    """Parse a backend name into ``(family, solver)``.
+
+    Accepted forms: ``"qpsolvers:daqp"``, ``"cvxpy:CLARABEL"`` (``/`` works as the
+    separator too), ``"cvxpy"`` (its default, CLARABEL), ``"qpsolvers"`` (daqp), or a
+    bare solver name (qpsolvers first, then cvxpy). ``None`` gives
+    :data:`DEFAULT_SCP_BACKEND`.
+
+    Raises
+    ------
+    InvalidInputError
+        If the name is malformed or the solver is not installed (the message lists the
+        installed ones).
+    """
+    if backend is None:
+        backend = DEFAULT_SCP_BACKEND
+    if not isinstance(backend, str) or not backend.strip():
+        raise InvalidInputError(f"backend must be a string like 'qpsolvers:daqp', got {backend!r}")
+    avail = available_backends()
+    text = backend.strip().replace("/", ":")
+    if ":" in text:
+        family, solver = (t.strip() for t in text.split(":", 1))
+        family = family.lower()
+    elif text.lower() in ("cvxpy", "qpsolvers"):
+        family, solver = text.lower(), ("CLARABEL" if text.lower() == "cvxpy" else "daqp")
+    elif text.lower() in avail["qpsolvers"]:
+        family, solver = "qpsolvers", text.lower()
+    elif text.upper() in avail["cvxpy"]:
+        family, solver = "cvxpy", text.upper()
+    else:
+        raise InvalidInputError(
+            f"unknown backend {backend!r}; installed: "
+            + ", ".join(
+                [f"qpsolvers:{s}" for s in avail["qpsolvers"]]
+                + [f"cvxpy:{s}" for s in avail["cvxpy"]]
+            )
+        )
+    if family == "qpsolvers":
+        solver = solver.lower()
+    elif family == "cvxpy":
+        solver = solver.upper()
+    else:
+        raise InvalidInputError(
+            f"backend family must be 'qpsolvers' or 'cvxpy', got {family!r} in {backend!r}"
+        )
+    if solver not in avail[family]:
+        raise InvalidInputError(
+            f"backend {backend!r}: solver {solver!r} is not installed for {family}; "
+            f"installed: {avail[family]}"
+        )
+    return family, solver
+
+
+# -- the linearised subproblem -----------------------------------------------------------
+def _pair_index(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    ia, ib = np.triu_indices(n, 1)
+    return ia.astype(np.intp), ib.astype(np.intp)
+
+
+def _unit(diff: FloatArray, dist: FloatArray, seed_index: NDArray[np.intp]) -> FloatArray:
+    """Unit vectors ``diff / dist``; coincident points get a deterministic direction."""
+    out = np.empty_like(diff)
+    ok = dist > 1e-12
+    out[ok] = diff[ok] / dist[ok, None]
+    if np.any(~ok):
+        ang = 2.399963 * seed_index[~ok]  # golden angle: distinct directions
+        out[~ok] = np.column_stack([np.cos(ang), np.sin(ang)])
+    return out
+
+
+@dataclass
+class Linearization:
+    """The subproblem's constraints at an iterate, as ``rows . d <= h`` blocks.
+
+    ``pairs`` / ``faulty`` / ``walls`` hold the indices kept after pruning.
+    """
+
+    pair_a: NDArray[np.intp]
+    pair_b: NDArray[np.intp]
+    pair_u: FloatArray  # (p, 2) unit vectors q_a - q_b
+    pair_h: FloatArray  # (p,) D_ab - d_r  (u.(d_a - d_b) >= -h)
+    flt_a: NDArray[np.intp]
+    flt_j: NDArray[np.intp]
+    flt_u: FloatArray  # (r, 2) unit vectors q_a - q_sf_j
+    flt_h: FloatArray  # (r,) D_aj - d_r  (u.d_a >= -h)
+    wall_a: NDArray[np.intp]
+    wall_j: NDArray[np.intp]
+    wall_n: FloatArray  # (s, 2) inward normals
+    wall_h: FloatArray  # (s,) slack  (n.d_a >= -h)
+    centroid_rhs: FloatArray  # (2,) n c_o - sum q_k  (sum d = rhs)
+
+
+def linearize(problem: FormationProblem, q: FloatArray, radius: float | None) -> Linearization:
+    """Linearised constraints (Eq. 2.8, 2.10, 3.1, 2.11) at ``q``, pruned for ``radius``.
+
+    Parameters
+    ----------
+    radius
+        Largest distance a robot can move in this step (``sqrt(2) Delta``); constraints
+        that cannot become active within it are dropped. ``None`` keeps everything.
+    """
+    n = problem.n
+    d_r = problem.params.d_r
+    ia, ib = _pair_index(n)
+    diff = q[ia] - q[ib]
+    dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    keep = np.ones(ia.shape[0], bool) if radius is None else dist - d_r <= 2 * radius + 1e-12
+    pu = _unit(diff[keep], dist[keep], np.flatnonzero(keep))
+    ph = dist[keep] - d_r
+    if problem.faulty.shape[0]:
+        m = problem.faulty.shape[0]
+        fa = np.repeat(np.arange(n), m)
+        fj = np.tile(np.arange(m), n)
+        fdiff = q[fa] - problem.faulty[fj]
+        fdist = np.sqrt(np.einsum("ij,ij->i", fdiff, fdiff))
+        fk = np.ones(fa.shape[0], bool) if radius is None else fdist - d_r <= radius + 1e-12
+        fu = _unit(fdiff[fk], fdist[fk], np.flatnonzero(fk))
+        fh = fdist[fk] - d_r
+        fa, fj = fa[fk], fj[fk]
+    else:
+        fa, fj, fu, fh = np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros((0, 2)), np.zeros(0)
+    slack = q @ problem.normals.T - problem.offsets  # (n, k), >= 0 inside (Eq. 2.8)
+    wa, wj = np.nonzero(np.ones_like(slack, bool) if radius is None else slack <= radius + 1e-12)
+    return Linearization(
+        pair_a=ia[keep],
+        pair_b=ib[keep],
+        pair_u=pu,
+        pair_h=ph,
+        flt_a=fa,
+        flt_j=fj,
+        flt_u=fu,
+        flt_h=fh,
+        wall_a=wa,
+        wall_j=wj,
+        wall_n=problem.normals[wj],
+        wall_h=slack[wa, wj],
+        centroid_rhs=n * problem.centroid - q.sum(axis=0),
+    )
+
+
+@dataclass
+class StepTimes:
+    """Accumulated seconds of a subproblem backend."""
+
+    build: float = 0.0
+    solve: float = 0.0
+    calls: int = 0
+
+
+class QpsolversSubproblem:
+    """The SCP subproblem as numpy matrices, solved by :func:`qpsolvers.solve_qp`.
+
+    Parameters
+    ----------
+    problem
+        The formation instance.
+    solver
+        A qpsolvers solver name (``qpsolvers.available_solvers``).
+    """
+
+    family = "qpsolvers"
+
+    def __init__(self, problem: FormationProblem, solver: str) -> None:
+        self.problem = problem
+        self.solver = solver
+        self.name = f"qpsolvers:{solver}"
+        self.times = StepTimes()
+        self.backoff = _BACKOFF.get(solver, 1e-10)
+        self.last_error: str | None = None
+
+    def solve(
+        self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
+    ) -> FloatArray | None:
+        """One subproblem: returns the (n, 2) step, or ``None`` if the backend failed."""
+        import qpsolvers
+        import scipy.sparse as sp
+
+        t0 = time.perf_counter()
+        n = self.problem.n
+        nv = 2 * n
+        rows: list[FloatArray] = []
+        cols: list[FloatArray] = []
+        vals: list[FloatArray] = []
+        hs: list[FloatArray] = []
+        r0 = 0
+        p = lin.pair_a.shape[0]
+        if p:
+            # -u.(d_a - d_b) <= h
+            ridx = np.arange(r0, r0 + p)
+            for col_off, comp in ((0, 0), (1, 1)):
+                rows += [ridx, ridx]
+                cols += [2 * lin.pair_a + col_off, 2 * lin.pair_b + col_off]
+                vals += [-lin.pair_u[:, comp], lin.pair_u[:, comp]]
+            hs.append(lin.pair_h - self.backoff)
+            r0 += p
+        for a, u, h in ((lin.flt_a, lin.flt_u, lin.flt_h), (lin.wall_a, lin.wall_n, lin.wall_h)):
+            m = a.shape[0]
+            if not m:
+                continue
+            ridx = np.arange(r0, r0 + m)
+            rows += [ridx, ridx]
+            cols += [2 * a, 2 * a + 1]
+            vals += [-u[:, 0], -u[:, 1]]
+            hs.append(h - self.backoff)
+            r0 += m
+        if r0:
+            g_mat = sp.csc_matrix(
+                (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                shape=(r0, nv),
+            )
+            h_vec = np.concatenate(hs)
+        else:
+            g_mat, h_vec = None, None
+        a_mat = np.zeros((2, nv))
+        a_mat[0, 0::2] = 1.0
+        a_mat[1, 1::2] = 1.0
+        p_mat = sp.identity(nv, format="csc") * rho
+        q_vec = -grad.reshape(-1)
+        lb = ub = None
+        if delta is not None:
+            lb = np.full(nv, -delta)
+            ub = np.full(nv, delta)
+        if self.solver in _DENSE:
+            p_mat = p_mat.toarray()
+            g_mat = None if g_mat is None else g_mat.toarray()
+        else:
+            a_mat = sp.csc_matrix(a_mat)
+        t1 = time.perf_counter()
+        self.times.build += t1 - t0
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                x = qpsolvers.solve_qp(
+                    p_mat,
+                    q_vec,
+                    g_mat,
+                    h_vec,
+                    a_mat,
+                    lin.centroid_rhs,
+                    lb,
+                    ub,
+                    solver=self.solver,
+                    **_QPSOLVERS_OPTS.get(self.solver, {}),
+                )
+        except Exception as exc:  # backend errors vary by solver; reported via last_error
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            x = None
+        finally:
+            self.times.solve += time.perf_counter() - t1
+            self.times.calls += 1
+        if x is None or not np.all(np.isfinite(x)):
+            self.last_error = self.last_error or "no solution returned"
+            return None
+        return np.asarray(x, dtype=float).reshape(n, 2)
+
+
+class CvxpySubproblem:
+    """The SCP subproblem as one cvxpy Problem with Parameters (DPP), built once.
+
+    All pairs, faulty pairs and half-planes are present; pruned ones are switched off by
+    setting their coefficients to 0 and their right-hand side to 1 (``0 >= -1``).
+    The proximal term is ``rho * sum_squares(D)`` with ``D`` the step variable and
+    ``rho`` a non-negative Parameter (DPP; ``rho * sum_squares(Q - Qk)`` would not be), and
+    the trust region is two-sided bounds (``cp.abs(D) <= Delta`` is much slower).
+
+    Parameters
+    ----------
+    problem
+        The formation instance.
+    solver
+        A cvxpy solver name (``cvxpy.installed_solvers()``).
+    """
+
+    family = "cvxpy"
+
+    def __init__(self, problem: FormationProblem, solver: str) -> None:
+        import cvxpy as cp
+
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.solver = solver
+        self.name = f"cvxpy:{solver}"
+        self.times = StepTimes()
+        self.last_error: str | None = None
+        n = problem.n
+        m = problem.faulty.shape[0]
+        k = problem.normals.shape[0]
+        self._ia, self._ib = _pair_index(n)
+        npair = self._ia.shape[0]
+        self.d = cp.Variable((n, 2), name="step")
+        self.g = cp.Parameter((n, 2), name="grad")
+        self.rho = cp.Parameter(nonneg=True, name="rho")
+        self.delta = cp.Parameter(nonneg=True, name="delta")
+        self.c_rhs = cp.Parameter(2, name="centroid_rhs")
+        self.wall_h = cp.Parameter((n, k), name="wall_slack")
+        dx, dy = self.d[:, 0], self.d[:, 1]
+        cons = [cp.sum(self.d, axis=0) == self.c_rhs, self.d <= self.delta, self.d >= -self.delta]
+        cons.append(self.d @ problem.normals.T >= -self.wall_h)  # Eq. 2.8 (exact, shifted)
+        if npair:
+            self.pux = cp.Parameter(npair, name="pair_ux")
+            self.puy = cp.Parameter(npair, name="pair_uy")
+            self.ph = cp.Parameter(npair, name="pair_h")
+            cons.append(
+                cp.multiply(self.pux, dx[self._ia] - dx[self._ib])
+                + cp.multiply(self.puy, dy[self._ia] - dy[self._ib])
+                >= -self.ph
+            )  # Eq. 2.10 linearised
+        self._fa = np.repeat(np.arange(n), m)
+        if m:
+            self.fux = cp.Parameter(n * m, name="faulty_ux")
+            self.fuy = cp.Parameter(n * m, name="faulty_uy")
+            self.fh = cp.Parameter(n * m, name="faulty_h")
+            cons.append(
+                cp.multiply(self.fux, dx[self._fa]) + cp.multiply(self.fuy, dy[self._fa])
+                >= -self.fh
+            )  # Eq. 3.1 linearised
+        obj = cp.Minimize(-cp.sum(cp.multiply(self.g, self.d)) + self.rho * cp.sum_squares(self.d))
+        self.prob = cp.Problem(obj, cons)
+        if not self.prob.is_dcp(dpp=True):  # pragma: no cover - guarded by tests
+            raise SolverError("the cvxpy subproblem is not DPP", backend=self.name)
+        self.times.build += time.perf_counter() - t0
+        self._compiled = False
+
+    def solve(
+        self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
+    ) -> FloatArray | None:
+        """One subproblem: returns the (n, 2) step, or ``None`` if the backend failed."""
+        import cvxpy as cp
+
+        problem = self.problem
+        n = problem.n
+        big = 1e3 * (problem.polygon.diameter + 1.0)
+        self.g.value = grad
+        self.rho.value = 0.5 * rho
+        self.delta.value = big if delta is None else delta
+        self.c_rhs.value = lin.centroid_rhs
+        wall = np.full((n, problem.normals.shape[0]), big)  # pruned walls: never active
+        wall[lin.wall_a, lin.wall_j] = lin.wall_h
+        self.wall_h.value = wall
+        if self._ia.shape[0]:
+            ux = np.zeros(self._ia.shape[0])
+            uy = np.zeros_like(ux)
+            hh = np.ones_like(ux)  # pruned pairs: 0 >= -1
+            slot = _pair_slot(n, lin.pair_a, lin.pair_b)
+            ux[slot], uy[slot], hh[slot] = lin.pair_u[:, 0], lin.pair_u[:, 1], lin.pair_h
+            self.pux.value, self.puy.value, self.ph.value = ux, uy, hh
+        m = problem.faulty.shape[0]
+        if m:
+            fux = np.zeros(n * m)
+            fuy = np.zeros_like(fux)
+            fh = np.ones_like(fux)
+            slot = lin.flt_a * m + lin.flt_j
+            fux[slot], fuy[slot], fh[slot] = lin.flt_u[:, 0], lin.flt_u[:, 1], lin.flt_h
+            self.fux.value, self.fuy.value, self.fh.value = fux, fuy, fh
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                opts = dict(_CVXPY_OPTS.get(self.solver, {}))
+                self.prob.solve(solver=self.solver, warm_start=self.solver != "OSQP", **opts)
+        except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            return None
+        finally:
+            wall_t = time.perf_counter() - t0
+            stats = getattr(self.prob, "solver_stats", None)
+            st = getattr(stats, "solve_time", None) if stats is not None else None
+            comp = getattr(self.prob, "compilation_time", None)
+            if st is None or not math.isfinite(st):
+                st = max(wall_t - (comp or 0.0), 0.0)
+            st = min(st, wall_t)
+            self.times.solve += st
+            self.times.build += wall_t - st  # compile / parameter update / unpacking
+            self.times.calls += 1
+        if self.prob.status not in ("optimal", "optimal_inaccurate") or self.d.value is None:
+            self.last_error = f"status {self.prob.status}"
+            return None
+        return np.asarray(self.d.value, dtype=float)
+
+
+def _pair_slot(n: int, a: NDArray[np.intp], b: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Position of the pair (a, b), a < b, in ``np.triu_indices(n, 1)`` order."""
+    return a * n - a * (a + 1) // 2 + (b - a - 1)
+
+
+def make_subproblem(
+    problem: FormationProblem, backend: str | None
+) -> QpsolversSubproblem | CvxpySubproblem:
+    """Build the subproblem backend named by ``backend`` (see :func:`resolve_backend`)."""
+    family, solver = resolve_backend(backend)
+    if family == "qpsolvers":
+        return QpsolversSubproblem(problem, solver)
+    try:
+        return CvxpySubproblem(problem, solver)
+    except SolverError:
+        raise
+    except Exception as exc:  # cvxpy construction errors are backend failures
+        raise SolverError(
+            f"cannot build the cvxpy subproblem: {exc}", backend=f"cvxpy:{solver}"
+        ) from exc
+
+
+# -- the SCP iteration ---------------------------------------------------------------------
+@dataclass
+class ScpRun:
+    """Outcome of SCP from one start.
+
+    Attributes
+    ----------
+    positions
+        (n, 2) final iterate (feasible when ``feasible``), or ``None`` if restoration failed.
+    objective
+        Eq. 2.1 at ``positions`` (maximised), or ``nan``.
+    iterations
+        Subproblems solved (restoration included).
+    status
+        ``"optimal"``, ``"max_iter"``, ``"restoration_failed: ..."``.
+    feasible
+        Whether ``positions`` passed the residual check.
+    """
+
+    positions: FloatArray | None
+    objective: float
+    iterations: int
+    status: str
+    feasible: bool
+
+
+def _violation(problem: FormationProblem, q: FloatArray) -> float:
+    return problem.max_violation(q)
+
+
+def _polish_centroid(problem: FormationProblem, q: FloatArray) -> FloatArray:
+    """Remove the solver's round-off from Eq. 2.11 by a rigid shift (tiny by construction)."""
+    shift = problem.centroid - q.mean(axis=0)
+    return q + shift if float(np.linalg.norm(shift)) < 1e-6 else q
+
+
+def restore_feasibility(
+    problem: FormationProblem, q0: FloatArray, sub: QpsolversSubproblem | CvxpySubproblem
+) -> tuple[FloatArray | None, int]:
+    """Project ``q0`` onto the convexified feasible set (one QP, plus constraint generation).
+
+    ``min ||d||^2`` subject to the constraints of Eq. 2.8, 2.10, 3.1, 2.11 linearised at
+    ``q0`` (inner approximations: the projection is truly feasible). Pairs far apart at
+    ``q0`` are left out at first; any that the projection brought too close are added and
+    the QP is solved again.
+
+    Returns
+    -------
+    positions, qp_count
+        The feasible positions (or ``None`` if the QP failed or stayed infeasible).
+    """
+    d_r = problem.params.d_r
+    shift = float(np.linalg.norm(problem.centroid - q0.mean(axis=0)))
+    radius = max(d_r, 2.0 * shift)
+    q = q0
+    calls = 0
+    for _ in range(8):
+        lin = linearize(problem, q0, radius)
+        step = sub.solve(lin, np.zeros_like(q0), 1.0, None)
+        calls += 1
+        if step is None:
+            return None, calls
+        q = _polish_centroid(problem, q0 + step)
+        viol = _violation(problem, q)
+        if viol <= ITERATE_TOL:
+            return q, calls
+        radius *= 4.0
+        if radius > 4 * problem.polygon.diameter + 4 * d_r:
+            break
+    return None, calls
+
+
+def scp_from_start(
+    problem: FormationProblem,
+    q0: FloatArray,
+    sub: QpsolversSubproblem | CvxpySubproblem,
+    *,
+    max_iter: int = 300,
+    ftol: float = 1e-9,
+) -> ScpRun:
+    """Run SCP (module docstring) from ``q0`` until the trust region collapses.
+
+    Parameters
+    ----------
+    problem
+        The instance (Eq. 2.12 / 3.2).
+    q0
+        (n, 2) start; need not be feasible (restored first).
+    sub
+        Subproblem backend from :func:`make_subproblem`.
+    max_iter
+        Largest number of subproblems.
+    ftol
+        Relative tolerance: stop when the linear model predicts an improvement below
+        ``ftol * (1 + |f|)`` from a full-size step, or the trust region is below
+        ``ftol`` times the object's diameter.
+    """
+    q, calls = restore_feasibility(problem, np.asarray(q0, dtype=float), sub)
+    if q is None:
+        return ScpRun(None, math.nan, calls, f"restoration_failed: {sub.last_error}", False)
+    scale = problem.polygon.diameter
+    delta_max = 0.25 * scale
+    delta = min(0.5 * problem.params.d_r, delta_max)
+    w = problem.params.w
+    c = problem.centroid
+    f = formation_objective(q, c, w)
+    status = "max_iter"
+    rejects = 0
+    while calls < max_iter:
+        _, grad = objective_gradient(q, c, w)
+        gmax = float(np.max(np.abs(grad)))
+        if gmax < 1e-14:
+            status = "optimal"
+            break
+        rho = gmax / delta
+        lin = linearize(problem, q, _SQRT2 * delta)
+        step = sub.solve(lin, grad, rho, delta)
+        calls += 1
+        if step is None:
+            delta *= 0.25
+            rejects += 1
+            if delta < ftol * scale or rejects > 20:
+                status = "optimal" if rejects <= 20 else f"backend_failed: {sub.last_error}"
+                break
+            continue
+        pred = float(np.sum(grad * step))
+        q_new = _polish_centroid(problem, q + step)
+        f_new = formation_objective(q_new, c, w)
+        ok = _violation(problem, q_new) <= ITERATE_TOL
+        gain = f_new - f
+        if ok and gain > 0:
+            q, rejects = q_new, 0
+            big_step = float(np.max(np.abs(step))) >= 0.9 * delta
+            if pred > 0 and gain >= 0.5 * pred and big_step:
+                delta = min(2.0 * delta, delta_max)
+            elif pred > 0 and gain < 0.1 * pred:
+                delta *= 0.5
+            f = f_new
+            if pred <= ftol * (1.0 + abs(f)):
+                status = "optimal"
+                break
+        else:
+            if ok and pred <= ftol * (1.0 + abs(f)):
+                status = "optimal"
+                break
+            delta *= 0.3
+            rejects += 1
+        if delta < ftol * scale:
+            status = "optimal"
+            break
+    return ScpRun(q, f, calls, status, True)
