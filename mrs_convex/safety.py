@@ -84,6 +84,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -325,7 +326,9 @@ class _QpsolversBackend(_Backend):
         problem = self._qp.Problem(P, f, G, h, lb=lb, ub=ub)
         t0 = time.perf_counter()
         try:
-            sol = self._qp.solve_problem(problem, solver=self.solver, **self._settings)
+            with warnings.catch_warnings():  # infeasible QPs are expected: the caller decides
+                warnings.simplefilter("ignore")
+                sol = self._qp.solve_problem(problem, solver=self.solver, **self._settings)
         except Exception as exc:
             raise SolverError(f"{self.solver} failed: {exc}", backend=self.name) from exc
         wall = time.perf_counter() - t0
@@ -384,7 +387,9 @@ class _CvxpyBackend(_Backend):
         fp.value, Ap.value, bp.value, lbp.value, ubp.value = f, Apad, bpad, lb, ub
         t0 = time.perf_counter()
         try:
-            problem.solve(solver=self.solver)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                problem.solve(solver=self.solver)
         except self._cp.error.SolverError as exc:
             raise SolverError(f"cvxpy/{self.solver} failed: {exc}", backend=self.name) from exc
         wall = time.perf_counter() - t0
