@@ -1,0 +1,780 @@
+"""The whole mission of chapter 5: waypoints, faults, reconfiguration and transport.
+
+A mission carries the object's centroid c_o through waypoints I, II, III, ... (Sec. 5.1).
+It runs the stages of the thesis in order:
+
+1. the initial optimal formation at the first waypoint (Eq. 2.12, Table 2.1), unless the
+   robots' positions are given;
+2. a rigid-body transport leg to the next waypoint (Eq. 4.1-4.3, Sec. 4.2, Table 4.1 with
+   k_att = 15);
+3. when robots fail -- on arrival at a waypoint, or at a mission time, which pauses the
+   leg (``transport(..., t_stop=t)``) -- the failed robots become obstacles labelled
+   ``"robot k"``, and the survivors reconfigure: new optimal formation (Eq. 3.2), Hungarian
+   reassignment (Eq. 3.3-3.4) and one-by-one IAPF repositioning that keeps the object
+   balanced (Sec. 3.3-3.6, Table 3.1 with k_att = 6);
+4. the transport resumes toward the same waypoint.
+
+The mission succeeds when the centroid reaches the last waypoint within ``goal_tol``
+(default ``2 * motion.goal_tol``). It fails, with the reason in
+:attr:`MissionResult.failure`, when a transport leg is trapped beyond its time limit or
+escape budget, a reconfiguration is infeasible, or fewer than three robots survive
+(Sec. 3.1: n - m >= 3).
+
+Mission times are continuous across stages: every event carries the mission time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .events import Event
+from .exceptions import InfeasibleError, InvalidInputError
+from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin
+from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+
+__all__ = [
+    "Fault",
+    "MissionResult",
+    "MissionStage",
+    "Waypoint",
+    "run_mission",
+]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Stage kinds of a mission, in the order they can occur.
+STAGE_KINDS = ("formation", "reconfiguration", "transport")
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A point the object's centroid must pass through (Sec. 5.1: I, II, III).
+
+    Attributes
+    ----------
+    label
+        Name shown in plots and events (``"I"``, ``"II"``, ...).
+    position
+        Target of the centroid c_d (2,), m.
+    """
+
+    label: str
+    position: FloatArray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.label, str) or not self.label:
+            raise InvalidInputError(
+                f"waypoint label must be a non-empty string, got {self.label!r}"
+            )
+        pos = as_point(self.position, f"waypoint {self.label!r} position")
+        pos.setflags(write=False)
+        object.__setattr__(self, "position", pos)
+
+    def __repr__(self) -> str:
+        return f"Waypoint({self.label!r}, {self.position.tolist()})"
+
+
+@dataclass(frozen=True)
+class Fault:
+    """Robots that fail for good (Sec. 3.1), at a waypoint or at a mission time.
+
+    Attributes
+    ----------
+    robots
+        Thesis numbers (1-based) of the robots that fail together.
+    at_waypoint
+        Index of the waypoint (0 = the start) on whose arrival the robots fail.
+    at_time
+        Mission time, s, at which the robots fail; a transport leg under way pauses
+        there. A time that falls inside a reconfiguration takes effect when that
+        reconfiguration ends. Exactly one of ``at_waypoint`` and ``at_time`` is given.
+    """
+
+    robots: tuple[int, ...]
+    at_waypoint: int | None = None
+    at_time: float | None = None
+
+    def __post_init__(self) -> None:
+        robots = tuple(self.robots) if not isinstance(self.robots, int) else (self.robots,)
+        for k in robots:
+            if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+                raise InvalidInputError(
+                    f"fault robots must be robot numbers >= 1 (1-based), got {self.robots!r}"
+                )
+        if not robots:
+            raise InvalidInputError("a fault must name at least one robot")
+        if len(set(robots)) != len(robots):
+            raise InvalidInputError(f"fault names a robot twice: {list(robots)}")
+        object.__setattr__(self, "robots", tuple(int(k) for k in robots))
+        if (self.at_waypoint is None) == (self.at_time is None):
+            raise InvalidInputError(
+                f"a fault needs exactly one of at_waypoint and at_time, got "
+                f"at_waypoint={self.at_waypoint!r}, at_time={self.at_time!r}"
+            )
+        if self.at_waypoint is not None and (
+            isinstance(self.at_waypoint, bool)
+            or not isinstance(self.at_waypoint, int | np.integer)
+            or self.at_waypoint < 0
+        ):
+            raise InvalidInputError(
+                f"fault at_waypoint must be a waypoint index >= 0, got {self.at_waypoint!r}"
+            )
+        if self.at_time is not None and (
+            isinstance(self.at_time, bool)
+            or not isinstance(self.at_time, int | float)
+            or not math.isfinite(self.at_time)
+            or self.at_time < 0
+        ):
+            raise InvalidInputError(
+                f"fault at_time must be a finite time >= 0 s, got {self.at_time!r}"
+            )
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able form."""
+        out: dict[str, Any] = {"robots": list(self.robots)}
+        if self.at_waypoint is not None:
+            out["at_waypoint"] = int(self.at_waypoint)
+        else:
+            out["at_time"] = float(self.at_time)  # type: ignore[arg-type]
+        return out
+
+
+@dataclass
+class MissionStage:
+    """One stage of a mission, in execution order.
+
+    Attributes
+    ----------
+    kind
+        ``"formation"``, ``"reconfiguration"`` or ``"transport"``.
+    leg
+        Index of the waypoint the mission is heading to (0 before departure).
+    t0, t1
+        Mission times at which the stage started and ended, s.
+    result
+        The stage's own result: ``FormationResult``, ``ReconfigurationResult`` or
+        ``TransportResult``.
+    robot_ids
+        The robots that took part (thesis numbers).
+    where
+        Where a reconfiguration happened (``"waypoint II"``, ``"t = 1.500 s"``), else "".
+    """
+
+    kind: str
+    leg: int
+    t0: float
+    t1: float
+    result: Any
+    robot_ids: tuple[int, ...]
+    where: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (the stage result's own ``to_dict()`` under ``"result"``)."""
+        return {
+            "kind": self.kind,
+            "leg": self.leg,
+            "t0": round(self.t0, 6),
+            "t1": round(self.t1, 6),
+            "robot_ids": list(self.robot_ids),
+            "where": self.where,
+            "result": self.result.to_dict(),
+        }
+
+
+@dataclass
+class MissionResult:
+    """Everything that happened during a mission (ch. 5).
+
+    Attributes
+    ----------
+    polygon
+        The object at the start (centroid on the first waypoint).
+    waypoints
+        The waypoints, start first.
+    obstacles
+        The environment obstacles (failed robots are in :attr:`failed_obstacles`).
+    robot_ids
+        All robots' thesis numbers, 1..n.
+    initial_positions
+        (n, 2) the robots at the start, m.
+    stages
+        The stage results in execution order.
+    events
+        Every event of every stage, with mission times, in time order.
+    success
+        Whether the centroid reached the last waypoint within ``goal_tol``.
+    failure
+        Why the mission failed, or ``None``.
+    t_end
+        Mission time at the end, s.
+    final_polygon
+        The object where the mission ended.
+    final_positions
+        Positions of the surviving robots at the end, rows in :attr:`survivors` order.
+    survivors
+        Thesis numbers of the robots still healthy at the end.
+    failed
+        Thesis numbers of the failed robots, in failure order.
+    failed_obstacles
+        The failed robots as obstacles (``Obstacle("robot k", ..., failed_robot=k)``).
+    goal_error
+        Distance from the final centroid to the last waypoint, m.
+    goal_tol
+        Tolerance used for success, m.
+    min_clearance
+        Smallest centre distance between a healthy robot and an obstacle or failed
+        robot over the whole mission, m (``inf`` if there was none to measure).
+    min_boundary_margin
+        Smallest inward distance from a healthy robot to an object edge, m (negative
+        means a robot left the object).
+    min_balance_margin
+        Smallest depth of c_o in the convex hull of the supporting robots, m.
+    params
+        The parameters used, as plain dictionaries (for the log).
+    unapplied_faults
+        Faults that never took effect (their time or waypoint was never reached).
+    """
+
+    polygon: ConvexPolygon
+    waypoints: tuple[Waypoint, ...]
+    obstacles: tuple[Obstacle, ...]
+    robot_ids: tuple[int, ...]
+    initial_positions: FloatArray
+    stages: list[MissionStage]
+    events: list[Event]
+    success: bool
+    failure: str | None
+    t_end: float
+    final_polygon: ConvexPolygon
+    final_positions: FloatArray
+    survivors: tuple[int, ...]
+    failed: tuple[int, ...]
+    failed_obstacles: tuple[Obstacle, ...]
+    goal_error: float
+    goal_tol: float
+    min_clearance: float
+    min_boundary_margin: float
+    min_balance_margin: float
+    params: dict[str, Any]
+    unapplied_faults: tuple[Fault, ...] = ()
+
+    def stages_of(self, kind: str) -> list[MissionStage]:
+        """The stages of one kind, in order."""
+        return [s for s in self.stages if s.kind == kind]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form of the whole mission (the log that ``simulate`` writes)."""
+        return {
+            "kind": "mission",
+            "success": self.success,
+            "failure": self.failure,
+            "t_end": round(self.t_end, 6),
+            "goal_error": _finite_or_none(self.goal_error),
+            "goal_tol": self.goal_tol,
+            "object": {"vertices": self.polygon.vertices.tolist()},
+            "waypoints": [
+                {"label": w.label, "position": w.position.tolist()} for w in self.waypoints
+            ],
+            "obstacles": [_obstacle_dict(o) for o in self.obstacles],
+            "robot_ids": list(self.robot_ids),
+            "initial_positions": self.initial_positions.tolist(),
+            "survivors": list(self.survivors),
+            "failed": list(self.failed),
+            "failed_obstacles": [_obstacle_dict(o) for o in self.failed_obstacles],
+            "final_centroid": self.final_polygon.centroid.tolist(),
+            "final_positions": self.final_positions.tolist(),
+            "margins": {
+                "min_clearance": _finite_or_none(self.min_clearance),
+                "min_boundary_margin": _finite_or_none(self.min_boundary_margin),
+                "min_balance_margin": _finite_or_none(self.min_balance_margin),
+            },
+            "unapplied_faults": [f.as_dict() for f in self.unapplied_faults],
+            "params": self.params,
+            "events": [e.as_dict() for e in self.events],
+            "stages": [s.to_dict() for s in self.stages],
+        }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _obstacle_dict(o: Obstacle) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "label": o.label,
+        "position": o.position.tolist(),
+        "radius": float(o.radius),
+    }
+    if o.failed_robot is not None:
+        out["failed_robot"] = int(o.failed_robot)
+    return out
+
+
+# -- validation -------------------------------------------------------------------------
+
+
+def _as_waypoints(waypoints: Sequence[Waypoint | ArrayLike]) -> tuple[Waypoint, ...]:
+    out: list[Waypoint] = []
+    roman = ("I", "II", "III", "IV", "V", "VI", "VII", "VIII", "IX", "X")
+    for i, w in enumerate(waypoints):
+        if isinstance(w, Waypoint):
+            out.append(w)
+        else:
+            label = roman[i] if i < len(roman) else str(i + 1)
+            out.append(Waypoint(label, as_point(w, f"waypoints[{i}]")))
+    if len(out) < 2:
+        raise InvalidInputError(
+            f"a mission needs at least 2 waypoints (the start and a goal), got {len(out)}"
+        )
+    labels = [w.label for w in out]
+    if len(set(labels)) != len(labels):
+        raise InvalidInputError(f"waypoint labels must be unique, got {labels}")
+    return tuple(out)
+
+
+def _check_faults(faults: Sequence[Fault], n: int, n_waypoints: int) -> tuple[Fault, ...]:
+    seen: dict[int, int] = {}
+    for i, f in enumerate(faults):
+        if not isinstance(f, Fault):
+            raise InvalidInputError(f"faults[{i}] must be a Fault, got {type(f).__name__}")
+        for k in f.robots:
+            if k > n:
+                raise InvalidInputError(
+                    f"faults[{i}] names robot {k}, but the mission has robots 1..{n}"
+                )
+            if k in seen:
+                raise InvalidInputError(
+                    f"robot {k} fails twice: in faults[{seen[k]}] and faults[{i}]"
+                )
+            seen[k] = i
+        if f.at_waypoint is not None and f.at_waypoint >= n_waypoints:
+            raise InvalidInputError(
+                f"faults[{i}].at_waypoint = {f.at_waypoint}, but the waypoints are "
+                f"0..{n_waypoints - 1}"
+            )
+    return tuple(faults)
+
+
+def _check_obstacles(obstacles: Sequence[Obstacle]) -> tuple[Obstacle, ...]:
+    obs = tuple(obstacles)
+    for i, o in enumerate(obs):
+        if not isinstance(o, Obstacle):
+            raise InvalidInputError(
+                f"obstacles[{i}] must be a geometry.Obstacle, got {type(o).__name__}"
+            )
+    labels = [o.label for o in obs]
+    if len(set(labels)) != len(labels):
+        raise InvalidInputError(f"obstacle labels must be unique, got {labels}")
+    return obs
+
+
+# -- margins ----------------------------------------------------------------------------
+
+
+@dataclass
+class _Margins:
+    clearance: float = math.inf
+    boundary: float = math.inf
+    balance: float = math.inf
+
+    def update(self, result: Any) -> None:
+        for name, attr in (
+            ("clearance", "min_clearance"),
+            ("boundary", "min_boundary_margin"),
+            ("balance", "min_balance_margin"),
+        ):
+            value = getattr(result, attr, None)
+            if value is not None and math.isfinite(float(value)):
+                setattr(self, name, min(getattr(self, name), float(value)))
+
+    def measure(
+        self,
+        polygon: ConvexPolygon,
+        robots: FloatArray,
+        obstacles: Sequence[Obstacle],
+        supports: FloatArray | None = None,
+    ) -> None:
+        """Measure the margins of one static configuration."""
+        if robots.shape[0]:
+            self.boundary = min(self.boundary, float(np.min(polygon.boundary_distance(robots))))
+            if obstacles:
+                centres = np.array([o.position for o in obstacles])
+                d = np.linalg.norm(robots[:, None, :] - centres[None, :, :], axis=-1)
+                self.clearance = min(self.clearance, float(np.min(d)))
+        sup = robots if supports is None else supports
+        if sup.shape[0]:
+            self.balance = min(self.balance, hull_margin(polygon.centroid, sup))
+
+
+# -- the mission ------------------------------------------------------------------------
+
+
+def run_mission(
+    polygon: ConvexPolygon,
+    waypoints: Sequence[Waypoint | ArrayLike],
+    *,
+    n_robots: int | None = None,
+    robots: ArrayLike | None = None,
+    faults: Sequence[Fault] = (),
+    obstacles: Sequence[Obstacle] = (),
+    formation: FormationParams | None = None,
+    reposition: IAPFParams | None = None,
+    transport_params: IAPFParams | None = None,
+    motion: MotionParams | None = None,
+    safety: SafetyParams | None = None,
+    formation_kwargs: Mapping[str, Any] | None = None,
+    goal_tol: float | None = None,
+    max_time: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> MissionResult:
+    """Run the whole mission of chapter 5: formation, transport legs, faults, reconfiguration.
+
+    Parameters
+    ----------
+    polygon
+        The object. The whole MRS (object and, if given, ``robots``) is translated so
+        that the object's centroid lies on the first waypoint.
+    waypoints
+        The centroid's path: the start, then each waypoint in order (at least two).
+        ``Waypoint`` objects, or plain (2,) points (labelled I, II, III, ...).
+    n_robots
+        Number of robots: their initial formation is the optimal one of Eq. 2.12.
+    robots
+        Or explicit (n, 2) initial positions, in the frame of ``polygon`` as given
+        (they move with it to the first waypoint); robot i is row i - 1.
+    faults
+        :class:`Fault` records (robot numbers 1..n, each failing at most once).
+    obstacles
+        Environment obstacles (labels unique).
+    formation
+        Table 2.1 parameters of the initial and new formations (Eq. 2.12, 3.2).
+    reposition
+        IAPF parameters of the reconfiguration; default Table 3.1 (k_att = 6).
+    transport_params
+        IAPF parameters of the transport legs; default Table 4.1
+        (:meth:`IAPFParams.transport`, k_att = 15).
+    motion
+        Time step and the conditions of Sec. 3.6 (shared by all stages).
+    safety
+        QP safety layer; default ``SafetyParams(enabled=False)`` (the thesis's IAPF
+        exactly). ``mrs-convex simulate`` turns it on by default.
+    formation_kwargs
+        Extra keyword arguments of ``solve_formation`` (``method``, ``backend``,
+        ``starts``, ``seed``).
+    goal_tol
+        Success tolerance on the final centroid, m; default ``2 * motion.goal_tol``.
+    max_time
+        Time limit of the whole mission, s; default none (each leg has
+        ``motion.max_time``).
+    progress
+        Called with a short description as each stage starts (for progress bars).
+
+    Returns
+    -------
+    MissionResult
+        With ``success`` and, on failure, the ``failure`` reason.
+
+    Raises
+    ------
+    InvalidInputError
+        Malformed input (fault of a robot that does not exist, robots outside the
+        object, both or neither of ``n_robots`` and ``robots``, ...).
+    """
+    # The stage modules load cvxpy / qpsolvers: import them only when a mission runs, so
+    # that the input types above stay cheap to import (scenario files use them).
+    from .formation import solve_formation
+    from .reposition import reconfigure
+    from .transport import transport
+
+    if not isinstance(polygon, ConvexPolygon):
+        raise InvalidInputError(f"polygon must be a ConvexPolygon, got {type(polygon).__name__}")
+    wps = _as_waypoints(waypoints)
+    obs = _check_obstacles(obstacles)
+    motion = motion or MotionParams()
+    formation = formation or FormationParams()
+    reposition = reposition or IAPFParams()
+    transport_params = transport_params or IAPFParams.transport()
+    safety = safety if safety is not None else SafetyParams(enabled=False)
+    fkw = dict(formation_kwargs or {})
+    tol = 2.0 * motion.goal_tol if goal_tol is None else float(goal_tol)
+    if not math.isfinite(tol) or tol <= 0:
+        raise InvalidInputError(f"goal_tol must be a finite number > 0 m, got {goal_tol!r}")
+    if max_time is not None and not (
+        isinstance(max_time, int | float) and math.isfinite(max_time) and max_time > 0
+    ):
+        raise InvalidInputError(f"max_time must be a finite time > 0 s, got {max_time!r}")
+
+    offset = wps[0].position - polygon.centroid
+    poly = polygon.translated(offset)
+    if (n_robots is None) == (robots is None):
+        raise InvalidInputError("give exactly one of n_robots (optimal formation) and robots")
+    stages: list[MissionStage] = []
+    events: list[Event] = []
+    margins = _Margins()
+
+    def notify(text: str) -> None:
+        logger.info(text)
+        if progress is not None:
+            progress(text)
+
+    if robots is not None:
+        q = as_points(robots, "robots", allow_empty=False) + offset
+        n = q.shape[0]
+        if n < 3:
+            raise InvalidInputError(f"robots must have at least 3 rows (Sec. 3.1), got {n}")
+        inside = np.atleast_1d(poly.contains(q))
+        if not np.all(inside):
+            bad = int(np.argmin(inside)) + 1
+            raise InvalidInputError(f"robot {bad} at {q[bad - 1].tolist()} is not under the object")
+    else:
+        if (
+            isinstance(n_robots, bool)
+            or not isinstance(n_robots, int | np.integer)
+            or (n_robots < 3)
+        ):
+            raise InvalidInputError(f"n_robots must be an integer >= 3, got {n_robots!r}")
+        n = int(n_robots)
+        notify(f"formation of {n} robots at {wps[0].label}")
+        fres = solve_formation(poly, n, params=formation, **fkw)
+        q = np.array(fres.positions, dtype=float)
+        stages.append(MissionStage("formation", 0, 0.0, 0.0, fres, tuple(range(1, n + 1))))
+        events.append(
+            Event("formation", "mrs", 0.0, detail={"n_robots": n, "objective": fres.objective})
+        )
+    fault_list = _check_faults(faults, n, len(wps))
+
+    ids: list[int] = list(range(1, n + 1))  # robots in the MRS, row order of q
+    initial = q.copy()
+    failed: list[int] = []
+    failed_obs: list[Obstacle] = []
+    margins.measure(poly, q, obs)
+    pending_time = sorted(
+        (f for f in fault_list if f.at_time is not None),
+        key=lambda f: float(f.at_time),  # type: ignore[arg-type]
+    )
+    by_waypoint: dict[int, list[Fault]] = {}
+    for f in fault_list:
+        if f.at_waypoint is not None:
+            by_waypoint.setdefault(int(f.at_waypoint), []).append(f)
+    t = 0.0
+    failure: str | None = None
+    params_log = {
+        "formation": formation.as_dict(),
+        "formation_kwargs": {k: v for k, v in fkw.items() if _jsonable(v)},
+        "reposition": reposition.as_dict(),
+        "transport": transport_params.as_dict(),
+        "motion": motion.as_dict(),
+        "safety": safety.as_dict(),
+        "goal_tol": tol,
+        "max_time": max_time,
+    }
+
+    def fail_robots(robot_ids: Sequence[int], leg: int, where: str) -> str | None:
+        """Apply a fault and reconfigure; return a failure reason or None."""
+        nonlocal q, ids, t
+        newly = [k for k in robot_ids if k in ids]
+        if not newly:
+            return None
+        survivors = [k for k in ids if k not in newly]
+
+        def bury() -> None:
+            for k in newly:
+                failed.append(k)
+                failed_obs.append(
+                    Obstacle(f"robot {k}", q[ids.index(k)].copy(), formation.r, failed_robot=k)
+                )
+
+        if len(survivors) < 3:
+            for k in newly:
+                events.append(Event("fault", k, t, detail={"position": q[ids.index(k)].tolist()}))
+            bury()
+            keep = [ids.index(k) for k in survivors]
+            q, ids = q[keep], survivors
+            return (
+                f"fewer than 3 survivors after robots {newly} failed at {where}: "
+                f"{len(survivors)} left (Sec. 3.1 needs n - m >= 3)"
+            )
+        notify(f"reconfiguration at {where}: robots {newly} failed")
+        try:
+            res = reconfigure(
+                poly,
+                q,
+                newly,
+                tuple(obs) + tuple(failed_obs),
+                formation=formation,
+                iapf=reposition,
+                motion=motion,
+                safety=safety,
+                formation_kwargs=fkw or None,
+                robot_ids=list(ids),
+                t0=t,
+            )
+        except InfeasibleError as exc:
+            for k in newly:
+                events.append(Event("fault", k, t, detail={"position": q[ids.index(k)].tolist()}))
+            bury()
+            keep = [ids.index(k) for k in survivors]
+            q, ids = q[keep], survivors
+            return f"reconfiguration at {where} is infeasible: {exc}"
+        t1 = _end_time(res, t)
+        stages.append(MissionStage("reconfiguration", leg, t, t1, res, tuple(ids), where))
+        events.extend(res.events)
+        margins.update(res)
+        bury()
+        q, ids, t = _survivor_positions(res, ids, survivors), survivors, t1
+        if not res.success:
+            return f"reconfiguration at {where} failed: {res.failure}"
+        return None
+
+    def apply_time_faults() -> str | None:
+        while pending_time and float(pending_time[0].at_time) <= t + 1e-12:  # type: ignore[arg-type]
+            f = pending_time.pop(0)
+            why = fail_robots(f.robots, leg, f"t = {float(f.at_time):.3f} s")  # type: ignore[arg-type]
+            if why:
+                return why
+        return None
+
+    leg = 0
+    failure = fail_robots(
+        [k for f in by_waypoint.get(0, []) for k in f.robots], 0, f"waypoint {wps[0].label}"
+    )
+    if failure is None:
+        failure = apply_time_faults()
+    reached_last = False
+    for leg in range(1, len(wps)):
+        if failure is not None:
+            break
+        goal = wps[leg].position
+        while failure is None:
+            if max_time is not None and t >= max_time:
+                failure = (
+                    f"mission time limit {max_time:g} s reached before waypoint {wps[leg].label}"
+                )
+                break
+            t_stop = float(pending_time[0].at_time) if pending_time else None  # type: ignore[arg-type]
+            if max_time is not None:
+                t_stop = max_time if t_stop is None else min(t_stop, max_time)
+            notify(f"transport {wps[leg - 1].label} -> {wps[leg].label}")
+            tr = transport(
+                poly,
+                q,
+                goal,
+                tuple(obs) + tuple(failed_obs),
+                iapf=transport_params,
+                motion=motion,
+                safety=safety,
+                robot_ids=list(ids),
+                t0=t,
+                t_stop=t_stop,
+            )
+            t1 = _end_time(tr, t)
+            stages.append(MissionStage("transport", leg, t, t1, tr, tuple(ids)))
+            events.extend(tr.events)
+            margins.update(tr)
+            poly = tr.final_polygon
+            q = np.array(tr.final_robots, dtype=float)
+            t = t1
+            if tr.success:
+                if not _has_goal_event(tr):
+                    events.append(
+                        Event(
+                            "goal_reached",
+                            "mrs",
+                            t,
+                            detail={"waypoint": wps[leg].label, "centroid": poly.centroid.tolist()},
+                        )
+                    )
+                break
+            if _paused(tr):
+                failure = apply_time_faults()
+                if failure is None and max_time is not None and t >= max_time - 1e-12:
+                    failure = (
+                        f"mission time limit {max_time:g} s reached before waypoint "
+                        f"{wps[leg].label}"
+                    )
+                continue
+            failure = f"transport {wps[leg - 1].label} -> {wps[leg].label} failed: {tr.failure}"
+        if failure is None:
+            failure = fail_robots(
+                [k for f in by_waypoint.get(leg, []) for k in f.robots],
+                leg,
+                f"waypoint {wps[leg].label}",
+            )
+        if failure is None:
+            failure = apply_time_faults()
+        if failure is None and leg == len(wps) - 1:
+            reached_last = True
+
+    goal_error = float(np.linalg.norm(poly.centroid - wps[-1].position))
+    success = failure is None and reached_last and goal_error <= tol
+    if failure is None and not success:
+        failure = (
+            f"the centroid ended {goal_error:.4f} m from waypoint {wps[-1].label} "
+            f"(tolerance {tol:g} m)"
+        )
+    if failure is not None:
+        events.append(Event("failure", "mrs", t, detail={"reason": failure}))
+        logger.warning("mission failed: %s", failure)
+    events.sort(key=lambda e: e.t)
+    used = {k for f in fault_list for k in f.robots if k in failed}
+    unapplied = tuple(f for f in fault_list if not set(f.robots) & used)
+    return MissionResult(
+        polygon=polygon.translated(offset),
+        waypoints=wps,
+        obstacles=obs,
+        robot_ids=tuple(range(1, n + 1)),
+        initial_positions=initial,
+        stages=stages,
+        events=events,
+        success=success,
+        failure=failure,
+        t_end=t,
+        final_polygon=poly,
+        final_positions=q,
+        survivors=tuple(ids),
+        failed=tuple(failed),
+        failed_obstacles=tuple(failed_obs),
+        goal_error=goal_error,
+        goal_tol=tol,
+        min_clearance=margins.clearance,
+        min_boundary_margin=margins.boundary,
+        min_balance_margin=margins.balance,
+        params=params_log,
+        unapplied_faults=unapplied,
+    )
+
+
+def _jsonable(v: Any) -> bool:
+    return v is None or isinstance(v, str | int | float | bool | list | tuple)
+
+
+def _end_time(result: Any, t0: float) -> float:
+    t = getattr(result, "t", None)
+    if t is not None and np.size(t):
+        return float(np.asarray(t).reshape(-1)[-1])
+    return float(getattr(result, "t_end", t0))
+
+
+def _has_goal_event(result: Any) -> bool:
+    return any(e.kind == "goal_reached" for e in result.events)
+
+
+def _paused(result: Any) -> bool:
+    return bool(getattr(result, "stopped", False))
+
+
+def _survivor_positions(res: Any, ids: Sequence[int], survivors: Sequence[int]) -> FloatArray:
+    final = np.array(res.final_positions, dtype=float)
+    if final.shape[0] == len(survivors):
+        return final
+    rows = [list(ids).index(k) for k in survivors]
+    return final[rows]
