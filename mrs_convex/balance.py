@@ -31,6 +31,7 @@ to predict the executed order.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -48,6 +49,7 @@ __all__ = [
     "plan_order",
     "reposition_feasible",
     "split_line_sign",
+    "support_margin",
 ]
 
 logger = logging.getLogger(__name__)
@@ -77,6 +79,50 @@ def split_line_sign(point: ArrayLike, prev: ArrayLike, nxt: ArrayLike) -> float:
     return float((yn - yp) * x + (xp - xn) * y + (xn * yp - xp * yn))
 
 
+def support_margin(point: ArrayLike, supports: ArrayLike) -> float:
+    """Depth of ``point`` (c_o) in the convex hull of ``supports``: the balance margin, m.
+
+    The same quantity as :func:`geometry.hull_margin` (positive: distance to the hull
+    boundary from inside; negative: minus the distance to the hull), computed with plain
+    floats for the per-step check of the repositioning loop (a handful of points, called
+    thousands of times). Degenerate hulls fall back to :func:`geometry.hull_margin`.
+    """
+    c = as_point(point, "point")
+    pts = sorted({(float(x), float(y)) for x, y in as_points(supports, "supports")})
+    if len(pts) < 3:
+        return hull_margin(c, supports)
+
+    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple[float, float]] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0.0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
+            upper.pop()
+        upper.append(p)
+    hull = lower[:-1] + upper[:-1]
+    if len(hull) < 3:
+        return hull_margin(c, supports)
+    cx, cy = float(c[0]), float(c[1])
+    inside = math.inf
+    outside = math.inf
+    for k in range(len(hull)):
+        ax, ay = hull[k]
+        bx, by = hull[(k + 1) % len(hull)]
+        ex, ey = bx - ax, by - ay
+        ln2 = ex * ex + ey * ey
+        ln = math.sqrt(ln2)
+        inside = min(inside, (ex * (cy - ay) - ey * (cx - ax)) / ln)
+        t = min(1.0, max(0.0, ((cx - ax) * ex + (cy - ay) * ey) / ln2))
+        outside = min(outside, math.hypot(cx - ax - t * ex, cy - ay - t * ey))
+    return inside if inside >= 0.0 else -outside
+
+
 def _in_triangle(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray, tol: float) -> bool:
     """Closed point-in-triangle test (tolerance ``tol`` in metres)."""
 
@@ -86,12 +132,12 @@ def _in_triangle(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray, tol
     area2 = cross(a, b, c)
     scale = max(float(np.linalg.norm(b - a)), float(np.linalg.norm(c - b)), 1e-300)
     if abs(area2) <= tol * scale:  # degenerate: a segment
-        return -hull_margin(p, np.array([a, b, c])) <= tol
+        return bool(-hull_margin(p, np.array([a, b, c])) <= tol)
     s = np.sign(area2)
     d1 = s * cross(a, b, p) / float(np.linalg.norm(b - a))
     d2 = s * cross(b, c, p) / float(np.linalg.norm(c - b))
     d3 = s * cross(c, a, p) / max(float(np.linalg.norm(a - c)), 1e-300)
-    return min(d1, d2, d3) >= -tol
+    return bool(min(d1, d2, d3) >= -tol)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,952 @@
+"""One-by-one repositioning of the healthy robots after severe faults (thesis Sec. 3.1-3.7).
+
+:func:`reconfigure` runs the whole fault-accommodation stage of chapter 3 (Fig. 3.7):
+
+1. the failed robots become static obstacles that keep supporting the object
+   (``Obstacle(f"robot {k}", q_k, failed_robot=k)``, Sec. 3.3);
+2. a new optimal formation for the survivors (Eq. 3.2, ``formation.solve_formation`` with
+   the failed robots as ``faulty`` and the survivors' current positions as ``initial``),
+   unless explicit ``targets=`` spots are given;
+3. the Hungarian reassignment of spots (Eq. 3.3-3.4, :func:`assignment.assign_targets`);
+4. the queue of Sec. 3.6 (default: survivors in increasing thesis number). For the robot
+   whose turn it is, the balance test of Sec. 3.5 (:func:`balance.reposition_feasible`,
+   neighbours in the support polygon of every robot under the object, failed ones
+   included) decides whether it may move now; if not it is *deferred* and the next one
+   tries. Beyond the thesis, a robot is also deferred while another robot stands within
+   the collision range ``rho_c`` of its target (it would have to collide to arrive);
+5. the mover follows the IAPF (Eq. 3.6, 3.9, 3.10, 3.11) with explicit Euler at
+   ``motion.dt``, avoiding the environment obstacles, the failed robots and the waiting
+   survivors (all of them obstacles of Eq. 3.8, labelled ``"robot k"``). The conditions of
+   Sec. 3.6 drive it: the *local-minimum condition* (``iapf.local_minimum_condition``, or a
+   stall over ``motion.stall_time``) triggers the four steps of Sec. 3.4
+   (``iapf.choose_temporary_target``); the *reaching-temporary-target condition*
+   (``motion.temp_tol``) restores the real target; the *reaching-final-target condition*
+   (``motion.goal_tol``) ends the move and the next robot in the queue starts.
+
+When ``safety`` is given and enabled, every IAPF command goes through
+``safety.SafetyFilter.filter_mover`` (with the other supports, so the balance cone is
+enforced); without it the thesis's IAPF runs exactly.
+
+At every step the run measures, beyond the thesis, the mover's clearance (centre distance
+to every obstacle, failed robot and other robot), its inward distance to the object
+boundary and the depth of c_o inside the convex hull of all supporting robots. A
+collision (clearance below ``rho_c``), a robot leaving the object, or the object tipping
+(depth below zero) ends the run with ``success=False`` and a ``failure`` event, as do a
+stuck queue, a trapped robot without a feasible temporary target, more than
+``motion.max_escapes`` escapes, or ``motion.max_time`` exceeded.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .assignment import Assignment, assign_targets
+from .balance import RepositionQueue, reposition_feasible, support_margin
+from .events import Event
+from .exceptions import InfeasibleError, InvalidInputError, SolverError
+from .geometry import ConvexPolygon, Obstacle, as_points, hull_margin
+from .iapf import (
+    StallDetector,
+    choose_temporary_target,
+    involved_obstacles,
+    local_minimum_condition,
+    robot_forces,
+)
+from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+
+__all__ = ["ReconfigurationResult", "RobotMove", "reconfigure"]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Slack of the invariant checks (collision, boundary, balance), m.
+_CHECK_TOL = 1e-9
+
+
+def _fin(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+@dataclass
+class RobotMove:
+    """The repositioning of one healthy robot: every step of its IAPF run.
+
+    Sample ``k`` is the state at ``times[k]`` and the forces and command computed there
+    (the command is integrated to give sample ``k + 1``). Force components are m/s.
+
+    Attributes
+    ----------
+    robot
+        Thesis number.
+    start, target
+        (2,) position when the move began, and the assigned spot, m.
+    times
+        (k,) simulated times, s.
+    path
+        (k, 2) positions, m.
+    goal
+        (k, 2) the active goal: the target or a temporary target (Sec. 3.4), m.
+    att, rep_o, rep_e, total
+        (k, 2) F_att (Eq. 3.6), the sum over obstacles of F_rep.o1 + F_rep.o2 (Eq. 3.9),
+        F_rep.e1 + F_rep.e2 (Eq. 3.10) and the resultant (Eq. 3.11, before the cap).
+    nominal
+        (k, 2) the IAPF command (``total`` capped at v_max).
+    command
+        (k, 2) the command integrated (``nominal``, or the safety filter's output).
+    clearance, boundary, balance
+        (k,) centre distance to the nearest obstacle / failed / other robot, inward
+        distance to the object boundary, depth of c_o in the support hull, m.
+    safety_changed, safety_correction, safety_qp_time
+        (k,) per-step safety-filter record (False / 0 without a filter).
+    safety_status
+        Per-step filter status (``"off"`` without a filter).
+    temporary_targets
+        One dict per temporary target taken (time, point, level, involved obstacles).
+    reached
+        The reaching-final-target condition held.
+    """
+
+    robot: int
+    start: FloatArray
+    target: FloatArray
+    times: FloatArray
+    path: FloatArray
+    goal: FloatArray
+    att: FloatArray
+    rep_o: FloatArray
+    rep_e: FloatArray
+    total: FloatArray
+    nominal: FloatArray
+    command: FloatArray
+    clearance: FloatArray
+    boundary: FloatArray
+    balance: FloatArray
+    safety_changed: NDArray[np.bool_]
+    safety_correction: FloatArray
+    safety_qp_time: FloatArray
+    safety_status: list[str]
+    temporary_targets: list[dict[str, Any]] = field(default_factory=list)
+    reached: bool = False
+
+    @property
+    def force_magnitude(self) -> FloatArray:
+        """(k,) |F|, the resultant force plotted in Fig. 3.9-3.10, m/s."""
+        return np.linalg.norm(self.total, axis=1)
+
+    @property
+    def travel(self) -> float:
+        """Length of the travelled path, m."""
+        if self.path.shape[0] < 2:
+            return 0.0
+        return float(np.sum(np.linalg.norm(np.diff(self.path, axis=0), axis=1)))
+
+    @property
+    def t_start(self) -> float:
+        """Time of the first sample, s."""
+        return float(self.times[0])
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last sample, s."""
+        return float(self.times[-1])
+
+    def to_dict(self, arrays: bool = True) -> dict[str, Any]:
+        """JSON-able form (per-step arrays only when ``arrays``)."""
+        out: dict[str, Any] = {
+            "robot": self.robot,
+            "start": self.start.tolist(),
+            "target": self.target.tolist(),
+            "t_start": self.t_start,
+            "t_end": self.t_end,
+            "steps": int(self.times.shape[0]),
+            "travel": self.travel,
+            "reached": self.reached,
+            "temporary_targets": self.temporary_targets,
+            "min_clearance": _fin(float(np.min(self.clearance))),
+            "min_boundary": float(np.min(self.boundary)),
+            "min_balance": _fin(float(np.min(self.balance))),
+        }
+        if arrays:
+            for name in (
+                "times",
+                "path",
+                "goal",
+                "att",
+                "rep_o",
+                "rep_e",
+                "total",
+                "nominal",
+                "command",
+                "boundary",
+                "safety_changed",
+                "safety_correction",
+                "safety_qp_time",
+            ):
+                out[name] = np.asarray(getattr(self, name)).tolist()
+            out["clearance"] = [_fin(float(x)) for x in self.clearance]
+            out["balance"] = [_fin(float(x)) for x in self.balance]
+            out["force_magnitude"] = self.force_magnitude.tolist()
+            out["safety_status"] = list(self.safety_status)
+        return out
+
+
+@dataclass
+class ReconfigurationResult:
+    """Outcome of :func:`reconfigure` (thesis ch. 3).
+
+    Attributes
+    ----------
+    polygon
+        The object.
+    robot_ids
+        Thesis numbers of the rows of ``start_positions`` / ``final_positions``.
+    failed
+        Thesis numbers of the robots that failed (static supports and obstacles).
+    survivors
+        Thesis numbers of the healthy robots, in row order.
+    start_positions, final_positions
+        (n, 2) every robot under the object before and after, m.
+    spots
+        (s, 2) the new formation (Eq. 3.2), m.
+    targets
+        Thesis number -> assigned spot (2,), m.
+    assignment
+        The Hungarian assignment (rows = ``survivors``).
+    formation
+        ``FormationResult.to_dict()`` of the solve, or ``{"given": True}`` for explicit
+        targets.
+    planned_order, executed_order
+        Queue order and the order in which robots actually moved.
+    moves
+        Thesis number -> :class:`RobotMove`, in executed order.
+    events
+        The narrative (fault, formation, assignment, deferred, local_minimum,
+        temporary_target, escaped, reached, safety_*, failure).
+    travel
+        Thesis number -> travelled path length, m (0 for robots that never moved).
+    success, failure
+        Whether every survivor reached its spot, and why not.
+    min_clearance, min_boundary_margin, min_balance_margin
+        Minima over the run (initial configuration included) of the movers' clearance,
+        of every robot's inward distance to the boundary, and of c_o's depth in the
+        support hull, m.
+    t0, t_end
+        Start and end time, s.
+    failed_obstacles
+        The failed robots as obstacles ``Obstacle(f"robot {k}", q_k, r, failed_robot=k)``
+        (for the transport stage that follows).
+    """
+
+    polygon: ConvexPolygon
+    robot_ids: tuple[int, ...]
+    failed: tuple[int, ...]
+    survivors: tuple[int, ...]
+    start_positions: FloatArray
+    final_positions: FloatArray
+    spots: FloatArray
+    targets: dict[int, FloatArray]
+    assignment: Assignment
+    formation: dict[str, Any]
+    planned_order: tuple[int, ...]
+    executed_order: tuple[int, ...]
+    moves: dict[int, RobotMove]
+    events: list[Event]
+    travel: dict[int, float]
+    success: bool
+    failure: str | None
+    min_clearance: float
+    min_boundary_margin: float
+    min_balance_margin: float
+    t0: float
+    t_end: float
+    failed_obstacles: list[Obstacle] = field(default_factory=list)
+
+    def events_of(self, kind: str, robot: int | None = None) -> list[Event]:
+        """Events of one kind (optionally of one robot)."""
+        return [e for e in self.events if e.kind == kind and (robot is None or e.robot == robot)]
+
+    def to_dict(self, arrays: bool = True) -> dict[str, Any]:
+        """JSON-able form (per-step arrays of the moves only when ``arrays``)."""
+        return {
+            "object": {
+                "vertices": self.polygon.vertices.tolist(),
+                "centroid": self.polygon.centroid.tolist(),
+            },
+            "robot_ids": list(self.robot_ids),
+            "failed": list(self.failed),
+            "survivors": list(self.survivors),
+            "start_positions": self.start_positions.tolist(),
+            "final_positions": self.final_positions.tolist(),
+            "spots": self.spots.tolist(),
+            "targets": {str(k): v.tolist() for k, v in self.targets.items()},
+            "assignment": self.assignment.to_dict(),
+            "formation": self.formation,
+            "planned_order": list(self.planned_order),
+            "executed_order": list(self.executed_order),
+            "moves": {str(k): m.to_dict(arrays) for k, m in self.moves.items()},
+            "events": [e.as_dict() for e in self.events],
+            "travel": {str(k): float(v) for k, v in self.travel.items()},
+            "success": self.success,
+            "failure": self.failure,
+            "min_clearance": _fin(self.min_clearance),
+            "min_boundary_margin": _fin(self.min_boundary_margin),
+            "min_balance_margin": _fin(self.min_balance_margin),
+            "t0": float(self.t0),
+            "t_end": float(self.t_end),
+            "failed_obstacles": [
+                {"label": o.label, "position": o.position.tolist(), "radius": o.radius}
+                for o in self.failed_obstacles
+            ],
+        }
+
+
+# -- input checks ------------------------------------------------------------------------
+
+
+def _robot_number(value: Any, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InvalidInputError(f"{what} must be a robot number (int), got {value!r}")
+    return int(value)
+
+
+def _check_inputs(
+    polygon: ConvexPolygon,
+    positions: ArrayLike,
+    failed: Sequence[int] | int,
+    obstacles: Sequence[Obstacle],
+    robot_ids: Sequence[int] | None,
+    iapf: IAPFParams,
+) -> tuple[FloatArray, list[int], list[int], list[int], list[Obstacle]]:
+    if not isinstance(polygon, ConvexPolygon):
+        raise InvalidInputError(f"polygon must be a ConvexPolygon, got {type(polygon).__name__}")
+    q = as_points(positions, "positions", allow_empty=False)
+    n = q.shape[0]
+    ids = list(range(1, n + 1)) if robot_ids is None else list(robot_ids)
+    ids = [_robot_number(r, "robot_ids entry") for r in ids]
+    if len(ids) != n:
+        raise InvalidInputError(f"robot_ids has {len(ids)} entries for {n} rows of positions")
+    if len(set(ids)) != n:
+        raise InvalidInputError(f"robot_ids has repeated numbers: {ids}")
+    fl = [failed] if isinstance(failed, int | np.integer) else list(failed)
+    fl = [_robot_number(k, "failed entry") for k in fl]
+    for k in fl:
+        if k not in ids:
+            raise InvalidInputError(f"failed robot {k} does not exist; robots are {ids}")
+    if len(set(fl)) != len(fl):
+        raise InvalidInputError(f"failed lists a robot twice: {fl}")
+    survivors = [k for k in ids if k not in fl]
+    if len(survivors) < 3:
+        raise InfeasibleError(
+            f"only {len(survivors)} healthy robot(s) {survivors} remain after the faults of "
+            f"{fl}; at least 3 are needed to balance the object (Sec. 3.1, n - m >= 3)"
+        )
+    obs = list(obstacles)
+    for o in obs:
+        if not isinstance(o, Obstacle):
+            raise InvalidInputError(f"obstacles must be geometry.Obstacle, got {o!r}")
+    labels = [o.label for o in obs] + [f"robot {k}" for k in ids]
+    if len(set(labels)) != len(labels):
+        dup = sorted({x for x in labels if labels.count(x) > 1})
+        raise InvalidInputError(f"obstacle labels collide with each other or a robot: {dup}")
+    inside = np.asarray(polygon.contains(q), dtype=bool)
+    if not np.all(inside):
+        k = ids[int(np.flatnonzero(~inside)[0])]
+        raise InvalidInputError(
+            f"robot {k} at {q[ids.index(k)].tolist()} is not under the object (Eq. 2.8)"
+        )
+    for k in survivors:
+        p = q[ids.index(k)]
+        for o in obs:
+            d = float(np.linalg.norm(p - o.position))
+            if d < iapf.rho_c:
+                raise InvalidInputError(
+                    f"obstacle {o.label!r} at {o.position.tolist()} overlaps the start of "
+                    f"robot {k} at {p.tolist()}: centre distance {d:.4f} m < rho_c = "
+                    f"{iapf.rho_c} m"
+                )
+        for j in ids:
+            if j != k and float(np.linalg.norm(p - q[ids.index(j)])) < iapf.rho_c:
+                raise InvalidInputError(
+                    f"robots {k} and {j} start closer than rho_c = {iapf.rho_c} m"
+                )
+    depth = hull_margin(polygon.centroid, q)
+    if depth < -_CHECK_TOL:
+        raise InvalidInputError(
+            f"the robots do not balance the object at the start: the centroid lies "
+            f"{-depth:.4f} m outside their convex hull"
+        )
+    return q, ids, fl, survivors, obs
+
+
+# -- the run -----------------------------------------------------------------------------
+
+
+@dataclass
+class _Log:
+    """Per-step buffers of one move."""
+
+    times: list[float] = field(default_factory=list)
+    path: list[FloatArray] = field(default_factory=list)
+    goal: list[FloatArray] = field(default_factory=list)
+    att: list[FloatArray] = field(default_factory=list)
+    rep_o: list[FloatArray] = field(default_factory=list)
+    rep_e: list[FloatArray] = field(default_factory=list)
+    total: list[FloatArray] = field(default_factory=list)
+    nominal: list[FloatArray] = field(default_factory=list)
+    command: list[FloatArray] = field(default_factory=list)
+    clearance: list[float] = field(default_factory=list)
+    boundary: list[float] = field(default_factory=list)
+    balance: list[float] = field(default_factory=list)
+    s_changed: list[bool] = field(default_factory=list)
+    s_corr: list[float] = field(default_factory=list)
+    s_time: list[float] = field(default_factory=list)
+    s_status: list[str] = field(default_factory=list)
+
+    def to_move(self, robot: int, start: FloatArray, target: FloatArray) -> RobotMove:
+        def arr2(x: list[FloatArray]) -> FloatArray:
+            return np.array(x, dtype=float).reshape(-1, 2)
+
+        return RobotMove(
+            robot=robot,
+            start=start.copy(),
+            target=target.copy(),
+            times=np.array(self.times, dtype=float),
+            path=arr2(self.path),
+            goal=arr2(self.goal),
+            att=arr2(self.att),
+            rep_o=arr2(self.rep_o),
+            rep_e=arr2(self.rep_e),
+            total=arr2(self.total),
+            nominal=arr2(self.nominal),
+            command=arr2(self.command),
+            clearance=np.array(self.clearance, dtype=float),
+            boundary=np.array(self.boundary, dtype=float),
+            balance=np.array(self.balance, dtype=float),
+            safety_changed=np.array(self.s_changed, dtype=bool),
+            safety_correction=np.array(self.s_corr, dtype=float),
+            safety_qp_time=np.array(self.s_time, dtype=float),
+            safety_status=list(self.s_status),
+        )
+
+
+def _move_robot(
+    robot: int,
+    start: FloatArray,
+    target: FloatArray,
+    polygon: ConvexPolygon,
+    obs: FloatArray,
+    obs_labels: list[str],
+    supports: FloatArray,
+    iapf: IAPFParams,
+    motion: MotionParams,
+    safety_filter: Any,
+    t_start: float,
+    events: list[Event],
+) -> tuple[RobotMove, str | None]:
+    """Simulate one robot's IAPF repositioning (Sec. 3.3-3.6); return (move, failure)."""
+    c_o = polygon.centroid
+    q = start.copy()
+    goal = target.copy()
+    temp: FloatArray | None = None
+    escapes = 0
+    stall = StallDetector(motion)
+    log = _Log()
+    temps: list[dict[str, Any]] = []
+    n_max = math.ceil(motion.max_time / motion.dt)
+    hold_active = False
+    relaxed_active = False
+    failure: str | None = None
+    reached = False
+    debug = logger.isEnabledFor(logging.DEBUG)
+    step = 0
+    while True:
+        t = t_start + step * motion.dt
+        # -- measured margins at the current state (beyond the thesis) -------------------
+        if obs.shape[0]:
+            dists = np.linalg.norm(obs - q, axis=1)
+            j_near = int(np.argmin(dists))
+            clearance = float(dists[j_near])
+        else:
+            j_near, clearance = -1, math.inf
+        boundary = float(polygon.boundary_distance(q))
+        balance = support_margin(c_o, np.vstack([supports, q]))
+        # -- Sec. 3.6 conditions ---------------------------------------------------------
+        d_final = float(np.linalg.norm(target - q))
+        done = d_final <= motion.goal_tol
+        if not done and temp is not None and float(np.linalg.norm(temp - q)) <= motion.temp_tol:
+            events.append(
+                Event(
+                    "escaped", robot, t, detail={"position": q.tolist(), "temporary": temp.tolist()}
+                )
+            )
+            logger.info("robot %d reached its temporary target at t=%.3f s", robot, t)
+            temp, goal = None, target.copy()
+            stall.reset()
+        forces = robot_forces(q, goal, polygon, obs, iapf, c_o)
+        if not done:
+            tol = motion.temp_tol if temp is not None else motion.goal_tol
+            by_force = local_minimum_condition(forces.total, q, goal, motion, tol=tol)
+            stalled = (not by_force) and stall.update(q)
+            if by_force or stalled:
+                inv = involved_obstacles(q, obs, iapf.rho_o)
+                by = tuple(obs_labels[j] for j in inv)
+                events.append(
+                    Event(
+                        "local_minimum",
+                        robot,
+                        t,
+                        by=by,
+                        detail={
+                            "position": q.tolist(),
+                            "force": float(np.linalg.norm(forces.total)),
+                            "condition": "force" if by_force else "stall",
+                            "heading_to": "temporary" if temp is not None else "target",
+                        },
+                    )
+                )
+                logger.info("robot %d trapped at %s (t=%.3f s) by %s", robot, q, t, by)
+                if escapes >= motion.max_escapes:
+                    failure = (
+                        f"robot {robot} trapped again at {np.round(q, 4).tolist()} after "
+                        f"{escapes} temporary targets (motion.max_escapes)"
+                    )
+                else:
+                    choice = choose_temporary_target(q, target, polygon, obs, iapf, centroid=c_o)
+                    if choice.target is None:
+                        failure = f"robot {robot} trapped at {np.round(q, 4).tolist()}: " + str(
+                            choice.reason
+                        )
+                    else:
+                        temp = choice.target
+                        goal = temp.copy()
+                        escapes += 1
+                        stall.reset()
+                        src = obs_labels[int(choice.source[choice.chosen])]  # type: ignore[index]
+                        info = {
+                            "t": t,
+                            "point": temp.tolist(),
+                            "level": choice.level,
+                            "from_obstacle": src,
+                            "involved": list(by),
+                        }
+                        temps.append(info)
+                        events.append(
+                            Event(
+                                "temporary_target",
+                                robot,
+                                t,
+                                by=by,
+                                detail={**{k: v for k, v in info.items() if k != "t"}},
+                            )
+                        )
+                        forces = robot_forces(q, goal, polygon, obs, iapf, c_o)
+        nominal = forces.command
+        command = nominal
+        s_changed, s_corr, s_time, s_status = False, 0.0, 0.0, "off"
+        if safety_filter is not None and not done and failure is None:
+            res = safety_filter.filter_mover(q, nominal, polygon, obs, supports)
+            command = np.asarray(res.command, dtype=float)
+            s_changed, s_corr, s_time, s_status = (
+                bool(res.changed),
+                float(res.correction),
+                float(res.qp_time),
+                str(res.status),
+            )
+            if res.status == "hold" and not hold_active:
+                events.append(Event("safety_hold", robot, t, detail={"reason": res.reason or ""}))
+            if res.status == "relaxed" and not relaxed_active:
+                events.append(
+                    Event("safety_relaxed", robot, t, detail={"reason": res.reason or ""})
+                )
+            hold_active = res.status == "hold"
+            relaxed_active = res.status == "relaxed"
+        if done:
+            command = np.zeros(2)
+        # -- record ----------------------------------------------------------------------
+        log.times.append(t)
+        log.path.append(q.copy())
+        log.goal.append(goal.copy())
+        log.att.append(forces.att)
+        log.rep_o.append(forces.rep_o)
+        log.rep_e.append(forces.rep_e)
+        log.total.append(forces.total)
+        log.nominal.append(nominal)
+        log.command.append(command)
+        log.clearance.append(clearance)
+        log.boundary.append(boundary)
+        log.balance.append(balance)
+        log.s_changed.append(s_changed)
+        log.s_corr.append(s_corr)
+        log.s_time.append(s_time)
+        log.s_status.append(s_status)
+        if debug:
+            logger.debug(
+                "robot %d t=%.4f q=%s |F|=%.4f filter=%s changed=%s corr=%.3g qp=%.3g s "
+                "clearance=%.4f boundary=%.4f balance=%.4f",
+                robot,
+                t,
+                np.round(q, 5).tolist(),
+                forces.magnitude,
+                s_status,
+                s_changed,
+                s_corr,
+                s_time,
+                clearance,
+                boundary,
+                balance,
+            )
+        # -- invariants ------------------------------------------------------------------
+        if failure is None:
+            if clearance < iapf.rho_c - _CHECK_TOL:
+                failure = (
+                    f"robot {robot} collided with {obs_labels[j_near]} at t={t:.3f} s: centre "
+                    f"distance {clearance:.4f} m < rho_c = {iapf.rho_c} m"
+                )
+            elif boundary < -_CHECK_TOL:
+                failure = (
+                    f"robot {robot} left the object at t={t:.3f} s ({-boundary:.4f} m beyond "
+                    "the boundary)"
+                )
+            elif balance < -_CHECK_TOL:
+                failure = (
+                    f"the object tipped at t={t:.3f} s while robot {robot} moved: its centroid "
+                    f"lies {-balance:.4f} m outside the support polygon"
+                )
+        if failure is not None:
+            break
+        if done:
+            reached = True
+            events.append(
+                Event(
+                    "reached",
+                    robot,
+                    t,
+                    detail={"position": q.tolist(), "error": d_final, "escapes": escapes},
+                )
+            )
+            logger.info("robot %d reached its target at t=%.3f s", robot, t)
+            break
+        if step >= n_max:
+            failure = (
+                f"robot {robot} did not reach its target within motion.max_time = "
+                f"{motion.max_time} s (distance left {d_final:.4f} m)"
+            )
+            break
+        q = q + motion.dt * command
+        step += 1
+    move = log.to_move(robot, start, target)
+    move.temporary_targets = temps
+    move.reached = reached
+    return move, failure
+
+
+def reconfigure(
+    polygon: ConvexPolygon,
+    positions: ArrayLike,
+    failed: Sequence[int] | int,
+    obstacles: Sequence[Obstacle] = (),
+    *,
+    formation: FormationParams | None = None,
+    iapf: IAPFParams | None = None,
+    motion: MotionParams | None = None,
+    safety: SafetyParams | None = None,
+    queue: Sequence[int] | None = None,
+    targets: ArrayLike | None = None,
+    formation_kwargs: Mapping[str, Any] | None = None,
+    robot_ids: Sequence[int] | None = None,
+    t0: float = 0.0,
+) -> ReconfigurationResult:
+    """Accommodate severe faults: new formation, reassignment, one-by-one repositioning.
+
+    Sec. 3.1 (Eq. 3.2), Sec. 3.2 (Eq. 3.3-3.4), Sec. 3.3-3.6 (Eq. 3.5-3.14), Fig. 3.7.
+
+    Parameters
+    ----------
+    polygon
+        The object (its centroid c_o, Eq. 2.4, must be inside the robots' hull).
+    positions
+        (n, 2) every robot currently under the object, m.
+    failed
+        Thesis numbers of the robots that failed now. They stay as static supports and
+        become obstacles ``"robot k"``.
+    obstacles
+        Environment obstacles (``geometry.Obstacle``), e.g. ``A``, ``B``, or robots that
+        failed earlier.
+    formation
+        Table 2.1 parameters of the new formation (Eq. 3.2).
+    iapf
+        Table 3.1 (default ``IAPFParams()``).
+    motion
+        Time step and the thresholds of Sec. 3.6 (default ``MotionParams()``).
+    safety
+        QP safety layer on the IAPF commands; ``None`` or ``enabled=False`` runs the
+        thesis's IAPF exactly.
+    queue
+        Repositioning order of the survivors (thesis numbers); default increasing number.
+    targets
+        (s, 2) explicit spots of the new formation instead of solving Eq. 3.2 (they are
+        still assigned by the Hungarian method).
+    formation_kwargs
+        Passed on to ``formation.solve_formation`` (``method``, ``backend``, ``starts``,
+        ``seed``, ...).
+    robot_ids
+        Thesis numbers of the rows of ``positions`` (default 1..n).
+    t0
+        Time of the faults, s: event times continue from it.
+
+    Returns
+    -------
+    ReconfigurationResult
+        ``success=False`` with a ``failure`` reason if the stage could not complete.
+
+    Raises
+    ------
+    InvalidInputError
+        Malformed input: a failed robot that does not exist, a robot outside the object,
+        an obstacle within ``rho_c`` of a survivor's start, an unbalanced start, a queue
+        that is not a permutation of the survivors, bad ``targets``.
+    InfeasibleError
+        Fewer than 3 survivors (Sec. 3.1), or a spot within ``rho_c`` of an obstacle.
+    SolverError
+        The formation solver or the safety filter failed.
+    """
+    formation = FormationParams() if formation is None else formation
+    iapf = IAPFParams() if iapf is None else iapf
+    motion = MotionParams() if motion is None else motion
+    for name, value, cls in (
+        ("formation", formation, FormationParams),
+        ("iapf", iapf, IAPFParams),
+        ("motion", motion, MotionParams),
+    ):
+        if not isinstance(value, cls):
+            raise InvalidInputError(f"{name} must be {cls.__name__}, got {type(value).__name__}")
+    if safety is not None and not isinstance(safety, SafetyParams):
+        raise InvalidInputError(f"safety must be SafetyParams or None, got {type(safety).__name__}")
+    if isinstance(t0, bool) or not isinstance(t0, int | float) or not math.isfinite(t0):
+        raise InvalidInputError(f"t0 must be a finite number, got {t0!r}")
+    q0, ids, fl, survivors, env = _check_inputs(
+        polygon, positions, failed, obstacles, robot_ids, iapf
+    )
+    q = q0.copy()
+    c_o = polygon.centroid
+    t = float(t0)
+    events: list[Event] = []
+    for k in fl:
+        events.append(Event("fault", k, t, detail={"position": q[ids.index(k)].tolist()}))
+    failed_obs = [
+        Obstacle(f"robot {k}", q[ids.index(k)].copy(), formation.r, failed_robot=k) for k in fl
+    ]
+    surv_rows = [ids.index(k) for k in survivors]
+    s_pos = q[surv_rows]
+    f_pos = q[[ids.index(k) for k in fl]] if fl else np.zeros((0, 2))
+
+    # -- new optimal formation, Eq. 3.2 ---------------------------------------------------
+    if targets is not None:
+        spots = as_points(targets, "targets", allow_empty=False)
+        if spots.shape[0] != len(survivors):
+            raise InvalidInputError(
+                f"targets has {spots.shape[0]} spots for {len(survivors)} survivors {survivors}"
+            )
+        inside = np.asarray(polygon.contains(spots), dtype=bool)
+        if not np.all(inside):
+            j = int(np.flatnonzero(~inside)[0])
+            raise InvalidInputError(f"targets spot {j} {spots[j].tolist()} is outside the object")
+        form_info: dict[str, Any] = {"given": True}
+    else:
+        from .formation import solve_formation  # the solver stack is imported lazily
+
+        kwargs = dict(formation_kwargs or {})
+        for bad in ("faulty", "params", "initial"):
+            if bad in kwargs:
+                raise InvalidInputError(
+                    f"formation_kwargs must not set {bad!r}: reconfigure passes it"
+                )
+        fres = solve_formation(
+            polygon,
+            len(survivors),
+            faulty=f_pos if fl else None,
+            params=formation,
+            initial=s_pos,
+            **kwargs,
+        )
+        spots = np.asarray(fres.positions, dtype=float)
+        form_info = fres.to_dict()
+    events.append(
+        Event(
+            "formation",
+            "mrs",
+            t,
+            detail={"spots": spots.tolist(), "survivors": list(survivors), **_small(form_info)},
+        )
+    )
+    for o in env:
+        d = np.linalg.norm(spots - o.position, axis=1)
+        if np.any(d < iapf.rho_c):
+            j = int(np.argmin(d))
+            raise InfeasibleError(
+                f"spot {spots[j].tolist()} of the new formation lies {d[j]:.4f} m from obstacle "
+                f"{o.label!r} (< rho_c = {iapf.rho_c} m): no robot can stand there"
+            )
+
+    # -- Hungarian reassignment, Eq. 3.3-3.4 ----------------------------------------------
+    asg = assign_targets(s_pos, spots)
+    tgt = {k: asg.targets[i].copy() for i, k in enumerate(survivors)}
+    events.append(
+        Event(
+            "assignment",
+            "mrs",
+            t,
+            detail={
+                "targets": {str(k): v.tolist() for k, v in tgt.items()},
+                "total_distance": asg.total,
+            },
+        )
+    )
+
+    # -- the queue, Sec. 3.6 ---------------------------------------------------------------
+    order = sorted(survivors) if queue is None else [_robot_number(r, "queue entry") for r in queue]
+    if sorted(order) != sorted(survivors):
+        raise InvalidInputError(
+            f"queue {order} must be a permutation of the survivors {sorted(survivors)}"
+        )
+    rq = RepositionQueue(order)
+
+    safety_filter = None
+    if safety is not None and safety.enabled:
+        try:
+            from .safety import SafetyFilter
+        except ImportError as exc:  # pragma: no cover - the module ships with the package
+            raise SolverError("the safety filter is not available", backend="safety") from exc
+        safety_filter = SafetyFilter(safety, iapf, motion.dt)
+
+    env_pos = np.array([o.position for o in env], dtype=float).reshape(-1, 2)
+    moves: dict[int, RobotMove] = {}
+    failure: str | None = None
+    min_clear = _initial_clearance(q, ids, survivors, env_pos)
+    min_bound = float(np.min(polygon.boundary_distance(q)))
+    min_bal = hull_margin(c_o, q)
+    while (robot := rq.current()) is not None:
+        i = ids.index(robot)
+        others_rows = [j for j in range(len(ids)) if j != i]
+        others = q[others_rows]
+        other_labels = [f"robot {ids[j]}" for j in others_rows]
+        blocker = _target_blocker(tgt[robot], others, other_labels, iapf.rho_c)
+        decision = reposition_feasible(c_o, q[i], tgt[robot], others, labels=other_labels)
+        if blocker is not None or not decision.feasible:
+            reason = decision.reason if not decision.feasible else None
+            if reason is None:
+                reason = f"its target is occupied by {blocker} (within rho_c = {iapf.rho_c} m)"
+            nb = (
+                ()
+                if decision.neighbours is None
+                else tuple(other_labels[j] for j in decision.neighbours)
+            )
+            events.append(
+                Event(
+                    "deferred",
+                    robot,
+                    t,
+                    by=nb if blocker is None else (blocker,),
+                    detail={"reason": reason, **decision.to_dict(other_labels)},
+                )
+            )
+            logger.info("robot %d deferred: %s", robot, reason)
+            rq.defer(robot, reason)
+            continue
+        obs = np.vstack([env_pos, others])
+        obs_labels = [o.label for o in env] + other_labels
+        move, why = _move_robot(
+            robot,
+            q[i].copy(),
+            tgt[robot],
+            polygon,
+            obs,
+            obs_labels,
+            others,
+            iapf,
+            motion,
+            safety_filter,
+            t,
+            events,
+        )
+        moves[robot] = move
+        q[i] = move.path[-1]
+        min_clear = min(min_clear, float(np.min(move.clearance)))
+        min_bound = min(min_bound, float(np.min(move.boundary)))
+        min_bal = min(min_bal, float(np.min(move.balance)))
+        t = move.t_end
+        if why is not None:
+            failure = why
+            break
+        rq.moved(robot)
+    if failure is None and not rq.finished:
+        failure = "no waiting robot can reposition (Sec. 3.6): " + "; ".join(
+            f"robot {r}: {why}" for r, why in rq.blocked().items()
+        )
+    if failure is not None:
+        who = next(iter(rq.pending), survivors[0]) if rq.pending else survivors[0]
+        events.append(Event("failure", who, t, detail={"reason": failure}))
+        logger.warning("reconfiguration failed: %s", failure)
+    travel = {k: (moves[k].travel if k in moves else 0.0) for k in survivors}
+    return ReconfigurationResult(
+        polygon=polygon,
+        robot_ids=tuple(ids),
+        failed=tuple(fl),
+        survivors=tuple(survivors),
+        start_positions=q0,
+        final_positions=q,
+        spots=spots,
+        targets=tgt,
+        assignment=asg,
+        formation=form_info,
+        planned_order=rq.planned,
+        executed_order=tuple(rq.executed),
+        moves=moves,
+        events=events,
+        travel=travel,
+        success=failure is None,
+        failure=failure,
+        min_clearance=min_clear,
+        min_boundary_margin=min_bound,
+        min_balance_margin=min_bal,
+        t0=float(t0),
+        t_end=t,
+        failed_obstacles=failed_obs,
+    )
+
+
+def _small(info: dict[str, Any]) -> dict[str, Any]:
+    """Scalar entries of a formation result dict (for the event detail)."""
+    return {k: v for k, v in info.items() if isinstance(v, str | int | float | bool) or v is None}
+
+
+def _initial_clearance(
+    q: FloatArray, ids: list[int], survivors: list[int], env_pos: FloatArray
+) -> float:
+    """Smallest centre distance from a survivor to an obstacle or another robot, m."""
+    best = math.inf
+    for k in survivors:
+        i = ids.index(k)
+        d = np.linalg.norm(np.delete(q, i, axis=0) - q[i], axis=1)
+        if env_pos.shape[0]:
+            d = np.concatenate([d, np.linalg.norm(env_pos - q[i], axis=1)])
+        if d.size:
+            best = min(best, float(np.min(d)))
+    return best
+
+
+def _target_blocker(
+    target: FloatArray, others: FloatArray, labels: list[str], rho_c: float
+) -> str | None:
+    """Label of a robot standing within rho_c of ``target`` (or None)."""
+    d = np.linalg.norm(others - target, axis=1)
+    j = int(np.argmin(d))
+    return labels[j] if d[j] < rho_c else None
