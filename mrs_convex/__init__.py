@@ -42,6 +42,10 @@ _EXPORTS: dict[str, str] = {
     "mrs_temporary_target": "transport",
     "SafetyFilter": "safety",
     "SafetyResult": "safety",
+    "run_campaign": "campaign",
+    "generate_mission": "campaign",
+    "CampaignError": "campaign",
+    "CampaignResult": "campaign",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]

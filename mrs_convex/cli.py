@@ -310,9 +310,76 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- campaign --------------------------------------------------------------------------
+def _add_campaign(sub: Any) -> None:
+    p = sub.add_parser(
+        "campaign",
+        help="Monte Carlo fault campaign: many random missions, safety layer on/off",
+        description=(
+            "Run N random missions (random convex object, 4-12 robots, random faults, "
+            "obstacles and waypoints), each reproducible from (seed, index), in a local "
+            "process pool or on a Dask cluster; results stream to DIR/results.jsonl "
+            "(a rerun resumes), summary.json, a table and plots go into DIR."
+        ),
+    )
+    p.add_argument("--missions", "-n", type=int, required=True, help="number of missions")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=int, default=None, help="local processes (default: all cores)"
+    )
+    where.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://host:port"
+    )
+    p.add_argument("--safety", choices=["on", "off", "both"], default="both")
+    p.add_argument("--out", required=True, metavar="DIR", help="campaign directory")
+    p.add_argument("--fresh", action="store_true", help="discard DIR/results.jsonl, no resume")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--export",
+        type=int,
+        default=None,
+        metavar="INDEX",
+        help="write mission INDEX as DIR/mission-SEED-INDEX.toml (for simulate) and exit",
+    )
+    p.set_defaults(func=cmd_campaign)
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Run ``mrs-convex campaign``: stream the missions, print the summary table."""
+    from . import campaign
+
+    out = Path(args.out)
+    if args.export is not None:
+        spec = campaign.generate_mission(args.seed, args.export)
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / f"mission-{args.seed}-{args.export}.toml"
+        write_atomic(path, campaign.scenario_toml(spec["scenario"]))
+        sys.stdout.write(f"wrote {path} (rerun: mrs-convex simulate {path})\n")
+        return 0
+    result = campaign.run_campaign(
+        args.missions,
+        args.seed,
+        out,
+        safety=args.safety,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        plots=not args.no_plots,
+        resume=not args.fresh,
+    )
+    sys.stdout.write(campaign.format_summary(result.summary) + "\n")
+    sys.stdout.write(
+        f"ran {result.ran}, resumed {result.skipped}; wrote {out / campaign.RESULTS_FILE}, "
+        f"{out / campaign.SUMMARY_FILE}" + "".join(f", {p}" for p in result.plots) + "\n"
+    )
+    return 0
+
+
 # -- entry point ---------------------------------------------------------------------------
 #: Subcommand registrars, in display order. Append yours (``_add_simulate``, ...).
-SUBCOMMANDS: list[Callable[[Any], None]] = [_add_solve, _add_bench]
+SUBCOMMANDS: list[Callable[[Any], None]] = [_add_solve, _add_bench, _add_campaign]
 
 
 def build_parser() -> argparse.ArgumentParser:
