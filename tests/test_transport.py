@@ -196,6 +196,18 @@ def test_overlap_of_two_fields_on_one_robot_traps_then_escapes():
     assert kinds(res)[-1] == "goal_reached"
 
 
+def test_collision_ends_the_leg_as_a_failure():
+    # an obstacle on robot 1's own spot at the goal: Eq. 4.2 fades as rho_att -> 0, so
+    # the raw IAPF drives the robot into it
+    poly = ConvexPolygon([[-1, -1], [1, -1], [1, 1], [-1, 1]])
+    robots = np.array([[0.5, 0.0], [-0.4, 0.5], [-0.4, -0.5]])
+    goal = np.array([3.0, 0.0])
+    res = transport(poly, robots, goal, [Obstacle("G", goal + robots[0])])
+    assert res.status == "failed" and res.failure.startswith("collision: robot 1")
+    assert res.events[-1].kind == "failure" and res.events[-1].by == ("G",)
+    assert res.min_clearance < P.rho_c <= res.clearance[-2]
+
+
 def test_max_escapes_and_time_limit_fail_with_a_reason():
     poly, robots, goal, obs, ids = opposite_scene()
     res = transport(poly, robots, goal, obs, robot_ids=ids, motion=MotionParams(max_time=0.1))
