@@ -377,9 +377,196 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- simulate ----------------------------------------------------------------------------
+def _add_simulate(sub: Any) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="run a scenario file (mission, or one stage): log, plots, optional GIF",
+        description=(
+            "Run a scenario file (see the README, 'Scenario files'): the whole mission of "
+            "ch. 5, or a single stage (formation, reconfiguration, transport). Writes "
+            "DIR/log.json, the figures (PNG) and, with --animate, DIR/animation.gif; "
+            "prints a summary. The scenario is validated before DIR is created: a bad file "
+            "writes nothing. Exit code 0 on success, 1 if the run failed, 2 on bad input."
+        ),
+    )
+    p.add_argument("scenario", help="scenario file (TOML)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--animate", action="store_true", help="also write DIR/animation.gif")
+    p.add_argument(
+        "--safety",
+        choices=["on", "off"],
+        default=None,
+        help="QP safety layer (default: the scenario's 'safety', itself on by default); "
+        "off runs the thesis's IAPF exactly",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--fps", type=int, default=12, help="frames per second of the GIF")
+    p.set_defaults(func=cmd_simulate)
+
+
+def _json_clean(value: Any) -> Any:
+    """JSON-able form of a log: numpy to Python, non-finite floats to None."""
+    import math
+
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): _json_clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_clean(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    return value
+
+
+def _expected_stages(scenario: Any) -> int:
+    if scenario.kind == "formation":
+        return 1
+    n = 1 if scenario.robots is None else 0
+    if scenario.kind == "reconfiguration":
+        return n + 1
+    legs = max(len(scenario.waypoints) - 1, 1)
+    if scenario.kind == "transport":
+        return n + legs
+    timed = sum(1 for f in scenario.faults if f.at_time is not None)
+    return n + legs + len(scenario.faults) + timed
+
+
+def _summary(run: Any, wall: float, written: Sequence[Path]) -> str:
+    """The one-screen summary of ``simulate``."""
+    import math
+    from collections import Counter
+
+    sc, res = run.scenario, run.result
+    lines = []
+    status = "SUCCESS" if run.success else "FAILED"
+    t_end = getattr(res, "t_end", None)
+    if t_end is None and getattr(res, "legs", None):
+        t_end = float(res.legs[-1].t[-1])
+    if t_end is None and hasattr(res, "t"):
+        t_end = float(res.t[-1])
+    sim = f", {t_end:.3f} s simulated" if t_end is not None else ""
+    safety = "on" if sc.safety.enabled else "off"
+    lines.append(f"scenario {sc.name!r} (kind {sc.kind}): {status}{sim}, wall {wall:.1f} s, "
+                 f"safety {safety}")  # fmt: skip
+    if run.failure:
+        lines.append(f"  failure: {run.failure}")
+    if sc.kind == "mission":
+        lines.append(
+            f"  centroid {res.goal_error:.4f} m from {res.waypoints[-1].label} "
+            f"(tolerance {res.goal_tol:g} m); failed robots {list(res.failed) or 'none'}, "
+            f"survivors {list(res.survivors)}"
+        )
+    if sc.kind == "formation":
+        f = run.formation
+        lines.append(f"  objective {f.objective:.6g}, max violation {f.max_violation:.2g} m")
+
+    def fmt(x: Any) -> str:
+        return "n/a" if x is None or not math.isfinite(float(x)) else f"{float(x):.4f} m"
+
+    margins = [
+        (name, getattr(res, attr, None))
+        for name, attr in (
+            ("min clearance", "min_clearance"),
+            ("min boundary margin", "min_boundary_margin"),
+            ("min balance margin", "min_balance_margin"),
+        )
+    ]
+    if getattr(res, "legs", None):
+        margins = [("min clearance", min(leg.min_clearance for leg in res.legs))]
+    shown = [f"{name} {fmt(v)}" for name, v in margins if v is not None]
+    if shown:
+        lines.append("  margins: " + ", ".join(shown))
+    events = list(getattr(res, "events", []) or [])
+    if events:
+        counts = Counter(e.kind for e in events)
+        lines.append("  events: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+        key = [
+            e
+            for e in events
+            if e.kind in ("fault", "local_minimum", "temporary_target", "deferred", "failure")
+            or (e.kind == "goal_reached")
+        ]
+        for e in key[:12]:
+            by = f" by {', '.join(e.by)}" if e.by else ""
+            who = "MRS" if e.robot == "mrs" else f"robot {e.robot}"
+            extra = ""
+            if e.kind == "failure":
+                extra = f": {e.detail.get('reason', '')}"[:90]
+            lines.append(f"    t = {e.t:8.3f} s  {e.kind:<16} {who}{by}{extra}")
+        if len(key) > 12:
+            lines.append(f"    ... {len(key) - 12} more in log.json")
+    lines.append("  wrote " + ", ".join(str(p) for p in written))
+    return "\n".join(lines)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run ``mrs-convex simulate``: validate, run, then write the log, plots and GIF."""
+    import time
+
+    from .scenario import load_scenario, run_scenario
+
+    scenario = load_scenario(args.scenario)  # ScenarioError -> exit 2, nothing written
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out} exists and is not a directory")
+    if not out.exists() and not out.parent.exists():
+        raise CliError(f"--out {out}: parent directory {out.parent} does not exist")
+    safety = None if args.safety is None else args.safety == "on"
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=_expected_stages(scenario), file=sys.stderr, unit="stage",
+                   desc=scenario.name, leave=False)  # fmt: skip
+
+    calls = [0]
+
+    def progress(text: str) -> None:
+        if bar is not None:
+            if calls[0]:
+                bar.update(1)  # the previous stage ended
+            calls[0] += 1
+            bar.set_postfix_str(text, refresh=True)
+
+    wall0 = time.perf_counter()
+    try:
+        run = run_scenario(scenario, safety=safety, progress=progress)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str("plots", refresh=True)
+        from . import plotting
+
+        figures = plotting.run_figures(run)
+    finally:
+        if bar is not None:
+            bar.close()
+    out.mkdir(exist_ok=True)
+    written = [write_atomic(out / "log.json", json.dumps(_json_clean(run.to_dict())) + "\n")]
+    for stem, fig in figures.items():
+        written.append(plotting.save_figure(fig, out / f"{stem}.png", dpi=150))
+    if args.animate:
+        if args.fps <= 0:
+            raise CliError(f"--fps must be positive, got {args.fps}")
+        written.append(plotting.animate_run(run, out / "animation.gif", fps=args.fps))
+    wall = time.perf_counter() - wall0
+    text = _summary(run, wall, written)
+    write_atomic(out / "summary.txt", text + "\n")
+    sys.stdout.write(text + "\n")
+    return 0 if run.success else 1
+
+
 # -- entry point ---------------------------------------------------------------------------
 #: Subcommand registrars, in display order. Append yours (``_add_simulate``, ...).
-SUBCOMMANDS: list[Callable[[Any], None]] = [_add_solve, _add_bench, _add_campaign]
+SUBCOMMANDS: list[Callable[[Any], None]] = [_add_solve, _add_bench, _add_campaign, _add_simulate]
 
 
 def build_parser() -> argparse.ArgumentParser:
