@@ -43,8 +43,9 @@ one common velocity :math:`v \in \mathbb{R}^2` serves all robots (Eq. 4.3): only
 clearance rows of every robot remain (keep-in is automatic for a rigid translation).
 
 Rows implied by the speed box are dropped before the solve (exactly: a row
-:math:`a^\top u \ge b` with :math:`b \le -\|a\|_1 v_{max}` holds for every admissible
-:math:`u`), and when :math:`u_{nom}` already satisfies every row it is returned as is
+:math:`a^\top u \ge -\frac{\gamma}{\Delta t} h` with unit :math:`a` holds for every
+:math:`u` in the box when :math:`h \ge \sqrt{2}\, v_{max} \Delta t / \gamma`, twice
+that for a pairwise row), and when :math:`u_{nom}` already satisfies every row it is returned as is
 without a solve (the *fast path*; ``SafetyResult.fast_path`` says so).
 
 **Verification.** Every backend answer is checked against the rows and the box before it
@@ -415,6 +416,33 @@ def _make_backend(name: str) -> _Backend:
 # --------------------------------------------------------------------------------------
 # the filter
 # --------------------------------------------------------------------------------------
+def _point(value: ArrayLike, name: str) -> FloatArray:
+    """``geometry.as_point`` with a fast path for a finite float64 (2,) array."""
+    if (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.shape == (2,)
+        and math.isfinite(value[0])
+        and math.isfinite(value[1])
+    ):
+        return value
+    return as_point(value, name)
+
+
+def _points(value: ArrayLike, name: str, *, allow_empty: bool = True) -> FloatArray:
+    """``geometry.as_points`` with a fast path for a finite float64 (m, 2) array."""
+    if (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.ndim == 2
+        and value.shape[1] == 2
+        and (value.shape[0] > 0 or allow_empty)
+        and np.isfinite(value).all()
+    ):
+        return value
+    return as_points(value, name, allow_empty=allow_empty)
+
+
 @dataclass
 class _Rows:
     """Barrier rows ``A u >= b`` of one step, with what each row is (for reasons)."""
@@ -480,6 +508,8 @@ class SafetyFilter:
         self.rate = safety.gamma / self.dt  # gamma / dt, 1/s
         self.rho = float(safety.clearance if safety.clearance is not None else iapf.rho_c)
         self.v_max = float(iapf.v_max)
+        #: rows with h >= _h_max hold for every u in the box (||a||_1 <= sqrt 2), m
+        self._h_max = math.sqrt(2.0) * self.v_max / self.rate * (1.0 - 1e-12)
         self.backend = _make_backend(safety.backend)
         self._fallback: _Backend | None = None
         if safety.fallback is not None and safety.fallback != safety.backend:
@@ -490,6 +520,8 @@ class SafetyFilter:
         self._clr_key: tuple[bytes, bytes] | None = None
         self._clr_val: FloatArray = np.zeros((0, 2))
         self._box: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self._pairs: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
+        self._last_qp: tuple[FloatArray, ...] | None = None
 
     def __repr__(self) -> str:
         return (
@@ -535,11 +567,11 @@ class SafetyFilter:
             ``command`` (2,).
         """
         t0 = time.perf_counter()
-        qv = as_point(q, "q")
-        un = as_point(u_nom, "u_nom")
+        qv = _point(q, "q")
+        un = _point(u_nom, "u_nom")
         poly = self._check_polygon(polygon)
-        obs = as_points(obstacles, "obstacles")
-        sup = None if supports is None else as_points(supports, "supports", allow_empty=False)
+        obs = _points(obstacles, "obstacles")
+        sup = None if supports is None else _points(supports, "supports", allow_empty=False)
         clear = self._clearance_set(obs, sup)
         k = self.rate
         # keep-in
@@ -567,10 +599,9 @@ class SafetyFilter:
             h = np.concatenate([h_in, h_c])
             tight = None
         b = -k * h
-        keep = self._keep(A, b, 2)
         nk = nrm.shape[0]
         nc = clear.shape[0]
-        idx = np.flatnonzero(keep)
+        idx = np.flatnonzero(h < self._h_max)
 
         def label(i: int) -> str:
             r = int(idx[i])
@@ -611,23 +642,22 @@ class SafetyFilter:
             ``command`` (2,); ``boundary`` is ``inf``.
         """
         t0 = time.perf_counter()
-        Q = as_points(robots, "robots", allow_empty=False)
-        vn = as_point(v_nom, "v_nom")
-        obs = as_points(obstacles, "obstacles")
+        Q = _points(robots, "robots", allow_empty=False)
+        vn = _point(v_nom, "v_nom")
+        obs = _points(obstacles, "obstacles")
         n, m = Q.shape[0], obs.shape[0]
         diff = (Q[:, None, :] - obs[None, :, :]).reshape(-1, 2)
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         h = dist - self.rho
-        A = diff / np.maximum(dist, _MIN_DIST)[:, None]
-        b = -self.rate * h
-        keep = self._keep(A, b, 2)
-        idx = np.flatnonzero(keep)
+        idx = np.flatnonzero(h < self._h_max)
+        A = diff[idx] / np.maximum(dist[idx], _MIN_DIST)[:, None]
 
         def label(i: int) -> str:
             r = int(idx[i])
             return f"robot row {r // m} clear of obstacle {r % m}"
 
-        rows = _Rows(A[idx], b[idx], h[idx], label)
+        hk = h[idx]
+        rows = _Rows(A, -self.rate * hk, hk, label)
         margins = (float(dist.min()) if n * m else math.inf, math.inf, math.inf)
         return self._run(vn, rows, margins, t0, shape=(2,))
 
@@ -660,54 +690,60 @@ class SafetyFilter:
             ``command`` (n, 2).
         """
         t0 = time.perf_counter()
-        P = as_points(Q, "Q", allow_empty=False)
-        U = as_points(U_nom, "U_nom", allow_empty=False)
+        P = _points(Q, "Q", allow_empty=False)
+        U = _points(U_nom, "U_nom", allow_empty=False)
         if U.shape != P.shape:
             raise InvalidInputError(f"U_nom must have shape {P.shape} like Q, got {U.shape}")
         poly = self._check_polygon(polygon)
-        obs = as_points(obstacles, "obstacles")
+        obs = _points(obstacles, "obstacles")
         n, m, kk = P.shape[0], obs.shape[0], poly.k
-        rate, vm = self.rate, self.v_max
+        rate = self.rate
         # keep-in: (n, k)
-        s_edge = P @ poly.inward_normals.T - poly.offsets
+        nrm = poly.inward_normals
+        s_edge = P @ nrm.T - poly.offsets
         h_in = (s_edge - self.safety.boundary_margin).ravel()
         # clearance from obstacles: (n, m)
         d_o = (P[:, None, :] - obs[None, :, :]).reshape(-1, 2)
         dist_o = np.sqrt(np.einsum("ij,ij->i", d_o, d_o))
         h_o = dist_o - self.rho
         # pairs
-        ii, jj = np.triu_indices(n, 1)
+        pairs = self._pairs.get(n)
+        if pairs is None:
+            pairs = self._pairs[n] = np.triu_indices(n, 1)
+        ii, jj = pairs
         d_p = P[ii] - P[jj]
         dist_p = np.sqrt(np.einsum("ij,ij->i", d_p, d_p))
         h_p = dist_p - self.rho
-        # drop rows implied by the box: single-robot rows have ||a||_1 <= sqrt(2)
-        l1_in = np.abs(poly.inward_normals).sum(axis=1)
-        keep_in = np.flatnonzero(-rate * h_in > -np.tile(l1_in, n) * vm)
-        g_o = d_o / np.maximum(dist_o, _MIN_DIST)[:, None]
-        keep_o = np.flatnonzero(-rate * h_o > -np.abs(g_o).sum(axis=1) * vm)
-        g_p = d_p / np.maximum(dist_p, _MIN_DIST)[:, None]
-        keep_p = np.flatnonzero(-rate * h_p > -2.0 * np.abs(g_p).sum(axis=1) * vm)
-        R = keep_in.size + keep_o.size + keep_p.size
+        # drop rows implied by the box: single-robot rows have ||a||_1 <= sqrt(2),
+        # pairwise rows ||a||_1 <= 2 sqrt(2)
+        keep_in = np.flatnonzero(h_in < self._h_max)
+        keep_o = np.flatnonzero(h_o < self._h_max)
+        keep_p = np.flatnonzero(h_p < 2.0 * self._h_max)
+        n_in, n_o, n_p = keep_in.size, keep_o.size, keep_p.size
+        R = n_in + n_o + n_p
+        # fill A (R, 2n) through its flat view: entry (r, c) is r * 2n + c
         A = np.zeros((R, 2 * n))
-        r0 = 0
-        r_in = np.arange(keep_in.size)
-        rob = keep_in // kk
-        A[r_in, 2 * rob] = poly.inward_normals[keep_in % kk, 0]
-        A[r_in, 2 * rob + 1] = poly.inward_normals[keep_in % kk, 1]
-        r0 = keep_in.size
-        r_o = r0 + np.arange(keep_o.size)
-        rob = keep_o // max(m, 1)
-        A[r_o, 2 * rob] = g_o[keep_o, 0]
-        A[r_o, 2 * rob + 1] = g_o[keep_o, 1]
-        r0 += keep_o.size
-        r_p = r0 + np.arange(keep_p.size)
-        pi, pj, gp = ii[keep_p], jj[keep_p], g_p[keep_p]
-        A[r_p, 2 * pi] = gp[:, 0]
-        A[r_p, 2 * pi + 1] = gp[:, 1]
-        A[r_p, 2 * pj] = -gp[:, 0]
-        A[r_p, 2 * pj + 1] = -gp[:, 1]
+        flat = A.reshape(-1)
+        width = 2 * n
+        if n_in:
+            col = 2 * (keep_in // kk) + np.arange(n_in) * width
+            nk = nrm[keep_in % kk]
+            flat[col] = nk[:, 0]
+            flat[col + 1] = nk[:, 1]
+        if n_o:
+            col = 2 * (keep_o // m) + np.arange(n_in, n_in + n_o) * width
+            g_o = d_o[keep_o] / np.maximum(dist_o[keep_o], _MIN_DIST)[:, None]
+            flat[col] = g_o[:, 0]
+            flat[col + 1] = g_o[:, 1]
+        pi, pj = ii[keep_p], jj[keep_p]
+        if n_p:
+            base = np.arange(n_in + n_o, R) * width
+            g_p = d_p[keep_p] / np.maximum(dist_p[keep_p], _MIN_DIST)[:, None]
+            flat[base + 2 * pi] = g_p[:, 0]
+            flat[base + 2 * pi + 1] = g_p[:, 1]
+            flat[base + 2 * pj] = -g_p[:, 0]
+            flat[base + 2 * pj + 1] = -g_p[:, 1]
         h = np.concatenate([h_in[keep_in], h_o[keep_o], h_p[keep_p]])
-        n_in, n_o = keep_in.size, keep_o.size
 
         def label(i: int) -> str:
             if i < n_in:
@@ -719,10 +755,10 @@ class SafetyFilter:
             return f"robot rows {int(pi[i - n_in - n_o])} and {int(pj[i - n_in - n_o])} apart"
 
         rows = _Rows(A, -rate * h, h, label)
-        clr = [float(np.min(dist_o))] if m else []
+        clr = [float(dist_o.min())] if m else []
         if n > 1:
-            clr.append(float(np.min(dist_p)))
-        margins = (min(clr) if clr else math.inf, float(np.min(s_edge)), math.inf)
+            clr.append(float(dist_p.min()))
+        margins = (min(clr) if clr else math.inf, float(s_edge.min()), math.inf)
         return self._run(U.ravel(), rows, margins, t0, shape=(n, 2))
 
     # -- internals ----------------------------------------------------------------------
@@ -733,10 +769,6 @@ class SafetyFilter:
                 f"polygon must be a ConvexPolygon, got {type(polygon).__name__}"
             )
         return polygon
-
-    def _keep(self, A: FloatArray, b: FloatArray, nv: int) -> NDArray[np.bool_]:
-        """Rows not implied by the box: b > -||a||_1 v_max (with a hair of margin)."""
-        return b > -np.abs(A).sum(axis=1) * self.v_max * (1.0 - 1e-9)
 
     def _clearance_set(self, obs: FloatArray, sup: FloatArray | None) -> FloatArray:
         """Obstacles plus supports, exact duplicates removed (cached)."""
@@ -770,13 +802,12 @@ class SafetyFilter:
         self, x: FloatArray | None, A: FloatArray, b: FloatArray, lb: FloatArray, ub: FloatArray
     ) -> float:
         """Largest violation of the rows and the box (inf for a missing/non-finite x)."""
-        if x is None or x.shape != lb.shape or not np.isfinite(x).all():
+        if x is None or x.shape != lb.shape:
             return math.inf
-        viol = float((lb - x).max())
-        viol = max(viol, float((x - ub).max()))
+        viol = max(float((lb - x).max()), float((x - ub).max()))
         if A.shape[0]:
             viol = max(viol, float((b - A @ x).max()))
-        return viol
+        return viol if viol == viol else math.inf  # NaN anywhere -> rejected
 
     def _solve_verified(
         self,
@@ -843,6 +874,7 @@ class SafetyFilter:
         if box is None:
             box = self._box[nv] = (np.full(nv, -vm), np.full(nv, vm))
         lb, ub = box
+        self._last_qp = (-u_nom, A, b, lb, ub)  # for benchmarks: the QP just solved
         x, raw, who, note = self._solve_verified(-u_nom, A, b, lb, ub, 0)
         status: Status = "ok"
         reason: str | None = None
