@@ -140,8 +140,10 @@ class MissionDistribution:
     formation_starts
         Starts of the multi-start formation solver (``None``: the solver's default).
     margin
-        ``FormationParams.margin``: inward distance of every spot from the object's
-        edges, m (beyond rho_e = 0.2 m, so no spot sits in the edges' repulsive range).
+        Range of ``FormationParams.margin``: inward distance of every spot from the
+        object's edges, m. With 0 (Eq. 2.8 exactly) the spots lie on the edges, inside
+        the edges' repulsive range rho_e = 0.2 m, and repositioning robots get trapped
+        short of them in most missions.
     """
 
     robots: tuple[int, int] = (4, 12)
@@ -158,7 +160,7 @@ class MissionDistribution:
     dt: float = 0.004
     max_time: float = 10.0
     formation_starts: int | None = None
-    margin: float = 0.25
+    margin: tuple[float, float] = (0.1, 0.25)
 
     def __post_init__(self) -> None:
         for name in ("robots", "vertices", "obstacles"):
@@ -171,6 +173,11 @@ class MissionDistribution:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise InvalidInputError(f"MissionDistribution.{name} must be > 0, got {v!r}")
+        lo, hi = self.margin
+        if not (0 <= lo <= hi and math.isfinite(hi)):
+            raise InvalidInputError(
+                f"MissionDistribution.margin must be 0 <= lo <= hi, got {self.margin}"
+            )
         for name in ("p_few_survivors", "p_fault_at_start"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v <= 1):
@@ -304,7 +311,8 @@ def generate_mission(
     at = "I" if rng.random() < dist.p_fault_at_start else "II"
     labels = ("I", "II", "III")
     motion: dict[str, Any] = {"dt": dist.dt, "max_time": dist.max_time}
-    formation: dict[str, Any] = {"seed": int(rng.integers(0, 2**31 - 1)), "margin": dist.margin}
+    m_margin = round(float(rng.uniform(*dist.margin)), 4)
+    formation: dict[str, Any] = {"seed": int(rng.integers(0, 2**31 - 1)), "margin": m_margin}
     if dist.formation_starts is not None:
         formation["starts"] = int(dist.formation_starts)
     scenario = {
@@ -398,6 +406,10 @@ class MissionTask:
         ``(seed, index) -> spec``; module-level, so it pickles by reference.
     runner
         ``(spec, safety_enabled) -> metrics``; module-level, so it pickles by reference.
+    log_level
+        Level of the ``mrs_convex`` loggers while the mission runs (default ERROR: a
+        failed mission's warnings are in its record, not on the terminal); ``None``
+        leaves logging alone.
     """
 
     seed: int
@@ -405,6 +417,7 @@ class MissionTask:
     safety: str
     generator: MissionGenerator
     runner: MissionRunner
+    log_level: int | None = logging.ERROR
 
 
 #: Metric fields a runner may return, with the value used when it does not.
@@ -490,6 +503,17 @@ def evaluate_mission(task: MissionTask) -> dict[str, Any]:
     dict
         A JSON-able record (non-finite floats become ``None``).
     """
+    pkg_logger = logging.getLogger("mrs_convex")
+    saved_level = pkg_logger.level
+    if task.log_level is not None:
+        pkg_logger.setLevel(task.log_level)
+    try:
+        return _evaluate(task)
+    finally:
+        pkg_logger.setLevel(saved_level)
+
+
+def _evaluate(task: MissionTask) -> dict[str, Any]:
     t0 = time.perf_counter()
     record: dict[str, Any] = {"index": task.index, "safety": task.safety, "seed": task.seed}
     metrics = dict(_METRIC_DEFAULTS)
@@ -865,6 +889,7 @@ def run_campaign(
     progress: bool = True,
     plots: bool = True,
     resume: bool = True,
+    quiet: bool = True,
 ) -> CampaignResult:
     """Run a Monte Carlo fault campaign (ch. 5's mission, randomised) and aggregate it.
 
@@ -897,6 +922,9 @@ def run_campaign(
     resume
         Skip ``(index, safety)`` pairs already in ``out_dir/results.jsonl`` (default);
         ``False`` starts the file afresh.
+    quiet
+        Keep the missions' own log messages below ERROR quiet (their outcome is in the
+        records); ``False`` leaves the logging configuration alone.
 
     Returns
     -------
@@ -942,7 +970,7 @@ def run_campaign(
     done = {(int(r["index"]), str(r["safety"])) for r in previous}
     settings = SAFETY_SETTINGS[safety]
     tasks = [
-        MissionTask(seed, i, s, generator, runner)
+        MissionTask(seed, i, s, generator, runner, logging.ERROR if quiet else None)
         for s in settings
         for i in range(n_missions)
         if (i, s) not in done

@@ -322,7 +322,7 @@ def _add_campaign(sub: Any) -> None:
             "(a rerun resumes), summary.json, a table and plots go into DIR."
         ),
     )
-    p.add_argument("--missions", "-n", type=int, required=True, help="number of missions")
+    p.add_argument("--missions", "-n", type=int, default=None, help="number of missions")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     where = p.add_mutually_exclusive_group()
     where.add_argument(
@@ -358,6 +358,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         write_atomic(path, campaign.scenario_toml(spec["scenario"]))
         sys.stdout.write(f"wrote {path} (rerun: mrs-convex simulate {path})\n")
         return 0
+    if args.missions is None:
+        raise CliError("--missions N is required (unless --export INDEX)")
     result = campaign.run_campaign(
         args.missions,
         args.seed,
@@ -368,6 +370,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         plots=not args.no_plots,
         resume=not args.fresh,
+        quiet=args.verbose == 0,
     )
     sys.stdout.write(campaign.format_summary(result.summary) + "\n")
     sys.stdout.write(

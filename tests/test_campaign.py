@@ -260,3 +260,201 @@ def test_plots_are_written(tmp_path):
     assert sorted(p.name for p in res.plots) == ["margins.png", "success_by_robots.png"]
     for p in res.plots:
         assert p.stat().st_size > 1000
+
+
+# -- the real missions ----------------------------------------------------------------------
+
+REAL = {"progress": False, "plots": False}
+
+
+def test_generated_missions_are_reproducible_and_valid():
+    from mrs_convex.geometry import ConvexPolygon
+    from mrs_convex.scenario import Scenario
+
+    assert cp.generate_mission(9, 4) == cp.generate_mission(9, 4)
+    assert cp.generate_mission(9, 4) != cp.generate_mission(9, 5)
+    assert cp.generate_mission(9, 4) != cp.generate_mission(10, 4)
+    specs = [cp.generate_mission(9, i) for i in range(150)]
+    counts = {s["campaign"]["n_robots"] for s in specs}
+    assert counts == set(range(4, 13))
+    few = 0
+    for s in specs:
+        meta, sc = s["campaign"], s["scenario"]
+        parsed = Scenario.from_dict(sc)  # a valid scenario document
+        n = meta["n_robots"]
+        assert parsed.n_robots == n and parsed.kind == "mission"
+        failed = sc["faults"][0]["robots"]
+        assert len(set(failed)) == len(failed) == meta["n_failed"] >= 1
+        assert all(1 <= k <= n for k in failed)
+        assert meta["n_survivors"] == n - len(failed)
+        assert meta["expected_failure"] == (meta["n_survivors"] < 3)
+        few += meta["expected_failure"]
+        poly = ConvexPolygon(sc["object"]["vertices"])
+        np.testing.assert_allclose(poly.centroid, [0.0, 0.0], atol=1e-9)
+        circum = float(np.max(np.linalg.norm(poly.vertices, axis=1)))
+        for o in sc["obstacles"]:
+            for w in sc["waypoints"]:
+                gap = np.linalg.norm(np.subtract(o["position"], w["position"]))
+                assert gap >= circum + 0.35 - 1e-9
+    assert 5 <= few <= 30  # p_few_survivors = 0.1 of 150
+
+
+def test_bad_generate_arguments():
+    with pytest.raises(InvalidInputError, match="index"):
+        cp.generate_mission(0, -1)
+    with pytest.raises(InvalidInputError, match="seed"):
+        cp.generate_mission("0", 1)
+    with pytest.raises(InvalidInputError, match="distribution"):
+        cp.generate_mission(0, 1, distribution={"robots": (4, 5)})
+    with pytest.raises(InvalidInputError, match="robots"):
+        cp.MissionDistribution(robots=(2, 5))
+
+
+def test_metrics_count_every_violating_step():
+    from types import SimpleNamespace
+
+    from mrs_convex.geometry import ConvexPolygon
+
+    square = ConvexPolygon([[-2, -2], [2, -2], [2, 2], [-2, 2]])
+    move = SimpleNamespace(
+        clearance=np.array([0.5, 0.31, 0.2999999, 0.25, 0.29]),  # rho_c = 0.3
+        boundary=np.array([0.3, 0.1, -0.01, 0.0, -0.2]),
+        balance=np.array([0.5, -0.1, 0.2, -1e-9, 0.3]),
+        safety_changed=np.array([False, True, True, False, False]),
+    )
+    recon = SimpleNamespace(moves={2: move}, min_boundary_margin=-0.2, min_balance_margin=-0.1)
+    robots = np.array([[1.0, 0.0], [-1.0, 1.0], [-1.0, -1.0]])
+    T = 4
+    tr = SimpleNamespace(
+        clearance=np.array([np.inf, 0.6, 0.28, 0.4]),
+        safety_changed=None,
+        robots=np.repeat(robots[None], T, axis=0),
+        polygon0=square,
+    )
+    result = SimpleNamespace(
+        params={"reposition": {"rho_c": 0.3}, "transport": {"rho_c": 0.3}},
+        stages=[
+            SimpleNamespace(kind="formation", result=None),
+            SimpleNamespace(kind="reconfiguration", result=recon),
+            SimpleNamespace(kind="transport", result=tr),
+        ],
+        min_boundary_margin=0.5,
+        min_balance_margin=0.4,
+        events=[SimpleNamespace(kind="reached"), SimpleNamespace(kind="reached")],
+        success=False,
+        failure="collision",
+        t_end=1.5,
+    )
+    m = cp.mission_metrics(result)
+    assert m["steps"] == 5 + T
+    assert m["collision_steps"] == 2 + 1  # 0.25 and 0.29 in the move, 0.28 in transport
+    assert m["outside_steps"] == 2  # -0.01 and -0.2 (0.0 is on the edge)
+    assert m["balance_loss_steps"] == 1  # -0.1 (-1e-9 is within MARGIN_TOL)
+    assert m["safety_interventions"] == 2
+    assert m["min_clearance"] == pytest.approx(-0.05)
+    assert m["min_boundary"] == pytest.approx(-0.2)
+    assert m["min_balance"] == pytest.approx(-0.1)
+    assert m["events"] == {"reached": 2}
+    # a rigid transport with a robot off the object / c_o outside the hull counts every step
+    tr.robots = np.repeat(np.array([[2.5, 0.0], [1.0, 1.0], [1.0, -1.0]])[None], T, axis=0)
+    m = cp.mission_metrics(result)
+    assert m["outside_steps"] == 2 + T and m["balance_loss_steps"] == 1 + T
+
+
+@pytest.fixture(scope="module")
+def real_pool(tmp_path_factory):
+    out = tmp_path_factory.mktemp("real")
+    return cp.run_campaign(5, 42, out, safety="both", workers=2, **REAL)
+
+
+def test_real_campaign_is_safe_with_the_filter(real_pool):
+    on = [r for r in real_pool.records if r["safety"] == "on"]
+    assert len(on) == 5 and real_pool.ran == 10
+    for r in on:
+        assert r["status"] in ("success", "failure"), r["error"]
+        assert r["collision_steps"] == r["outside_steps"] == r["balance_loss_steps"] == 0
+        assert r["steps"] > 0 and r["sim_time"] > 0
+        assert r["min_clearance"] >= -cp.MARGIN_TOL
+        assert r["min_boundary"] >= -cp.MARGIN_TOL
+        assert r["min_balance"] >= -cp.MARGIN_TOL
+        if r["status"] == "success":
+            assert r["events"].get("goal_reached", 0) >= 1
+
+
+def test_dask_cluster_gives_the_pool_results(real_pool, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        res = cp.run_campaign(
+            5, 42, tmp_path, safety="both", scheduler=cluster.scheduler_address, **REAL
+        )
+        workers = set(client.scheduler_info()["workers"])
+    assert len(workers) == 2
+    assert res.ran == 10
+    assert res.summary["campaign"]["backend"] == "dask"
+    assert deterministic(res.records) == deterministic(real_pool.records)
+
+
+def test_exported_mission_reruns_identically(real_pool, tmp_path, capsys):
+    from mrs_convex.cli import main
+    from mrs_convex.scenario import load_scenario, run_scenario
+
+    assert (
+        main(
+            ["campaign", "--missions", "1", "--seed", "42", "--export", "3", "--out", str(tmp_path)]
+        )
+        == 0
+    )
+    path = tmp_path / "mission-42-3.toml"
+    assert str(path) in capsys.readouterr().out
+    run = run_scenario(load_scenario(path), safety=True)
+    again = cp.mission_metrics(run.result)
+    rec = next(r for r in real_pool.records if r["index"] == 3 and r["safety"] == "on")
+    cleaned = cp._clean(again)
+    for key, value in cleaned.items():
+        assert rec[key] == value, key
+
+
+def test_few_survivors_fail_cleanly(tmp_path):
+    seed = 9
+    idx = [i for i in range(60) if cp.generate_mission(seed, i)["campaign"]["expected_failure"]]
+    assert idx
+    task = cp.MissionTask(seed, idx[0], "on", cp.generate_mission, cp.run_mission_spec)
+    rec = cp.evaluate_mission(task)
+    assert rec["status"] == "failure" and rec["error"] is None
+    assert "fewer than 3 survivors" in rec["failure"]
+
+
+def test_cli_campaign_small_run(tmp_path, capsys):
+    from mrs_convex.cli import main
+
+    argv = [
+        "campaign",
+        "--missions",
+        "2",
+        "--seed",
+        "5",
+        "--workers",
+        "0",
+        "--safety",
+        "on",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "safety on" in out and "success rate" in out
+    assert len(cp.load_records(tmp_path)) == 2
+    assert (tmp_path / "margins.png").exists() and (tmp_path / "summary.json").exists()
+    # resumed: nothing runs again
+    assert main(argv) == 0
+    assert "ran 0, resumed 2" in capsys.readouterr().out
+    # bad arguments: exit code 2, one line on stderr, no traceback
+    assert main(["campaign", "--missions", "0", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "n_missions" in err and "Traceback" not in err
