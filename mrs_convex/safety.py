@@ -111,7 +111,7 @@ _MIN_DIST = 1e-12
 
 #: Backend settings passed through qpsolvers (tight enough to pass verification).
 _QPSOLVERS_SETTINGS: dict[str, dict[str, Any]] = {
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000},
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000},
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9},
     "proxqp": {"eps_abs": 1e-9},
     "piqp": {"eps_abs": 1e-9, "eps_rel": 1e-9},
@@ -395,7 +395,8 @@ class _CvxpyBackend(_Backend):
             raise SolverError(f"cvxpy/{self.solver} failed: {exc}", backend=self.name) from exc
         wall = time.perf_counter() - t0
         stats = problem.solver_stats
-        raw = stats.solve_time if stats is not None and stats.solve_time else wall
+        # the solver's own time, never more than the whole call (clocks differ)
+        raw = min(stats.solve_time, wall) if stats is not None and stats.solve_time else wall
         if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
             return None, raw, str(problem.status)
         return np.asarray(x.value, dtype=float), raw, str(problem.status)

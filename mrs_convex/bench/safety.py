@@ -14,9 +14,11 @@ the clearance of some robots (so clearance rows bind), robots on a jittered grid
 rows bind in ``movers``), and IAPF-like commands of random direction and speed up to
 v_max. Per row: median / min / max / IQR of the wall time of one filter step
 (``time``), the raw backend call time alone (``solve``), ``overhead`` = step - solve,
-their per-step ratio (``ratio``), rows passed to the solver, the fraction of steps that
-returned a command (``feasible_rate``), the fraction of those whose command passed an
-independent check of the true nonlinear barriers after one Euler step
+their per-step ratio (``ratio``), the wall time of a plain ``qpsolvers.solve_qp`` call on
+the same QP with prebuilt dense matrices (``api_solve``; ``qp`` mode, not for cvxpy),
+``ratio_api`` = median step / median ``api_solve``, the rows passed to the solver, the
+fraction of steps that returned a command (``feasible_rate``), the fraction of those whose
+command passed an independent check of the true nonlinear barriers after one Euler step
 (``verified_rate``), the largest deviation from the DAQP answer (``max_dev``) and the
 failures with their reasons. Time assertions live nowhere: this is a measurement.
 """
@@ -138,6 +140,29 @@ def _check(res: SafetyResult, method: str, inst: dict[str, Any], filt: SafetyFil
     return bool(ok)
 
 
+def _api_solver(backend: str) -> str | None:
+    """The qpsolvers name of a backend (``None`` for cvxpy: no plain-API equivalent)."""
+    if backend.startswith("cvxpy"):
+        return None
+    return backend.split("/", 1)[1] if backend.startswith("qpsolvers/") else backend
+
+
+def _time_api(solver: str, qp: tuple[np.ndarray, ...]) -> float:
+    """Wall time of ``qpsolvers.solve_qp`` on the same QP (prebuilt matrices, dense)."""
+    import warnings
+
+    import qpsolvers
+
+    f, A, b, lb, ub = qp
+    P = np.eye(f.shape[0])
+    G, h = (-A, -b) if A.shape[0] else (None, None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        qpsolvers.solve_qp(P, f, G, h, lb=lb, ub=ub, solver=solver)
+        return time.perf_counter() - t0
+
+
 def _stats(values: Sequence[float]) -> dict[str, float] | None:
     if not values:
         return None
@@ -236,6 +261,8 @@ def _bench_one(
     except MrsConvexError as exc:
         row["skipped"] = str(exc)
         return row
+    api_solver = _api_solver(backend)
+    api: list[float] = []
     steps: list[float] = []
     solves: list[float] = []
     ratios: list[float] = []
@@ -268,9 +295,11 @@ def _bench_one(
                 elif len(failures) < 10:
                     failures.append("command fails the independent barrier check")
                 max_dev = max(max_dev, float(np.max(np.abs(res.command - ref))))
+            if api_solver is not None and filt._last_qp is not None and mode == "qp":
+                api.append(_time_api(api_solver, filt._last_qp))
         except MrsConvexError as exc:
             failures.append(f"{type(exc).__name__}: {exc}")
-    st, sv = _stats(steps), _stats(solves)
+    st, sv, sa = _stats(steps), _stats(solves), _stats(api)
     row.update(
         {
             "time": st,
@@ -278,6 +307,8 @@ def _bench_one(
             "solve_stats": sv,
             "overhead": (st["median"] - sv["median"]) if st and sv else None,
             "ratio": _stats(ratios),
+            "api_solve": sa["median"] if sa else None,
+            "ratio_api": (st["median"] / sa["median"]) if st and sa else None,
             "rows": float(np.median(n_rows)) if n_rows else None,
             "steps": total,
             "fast_rate": fast / total if total else None,
