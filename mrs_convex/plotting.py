@@ -79,9 +79,17 @@ EVENT_STYLE: dict[str, tuple[str, str, str]] = {
 
 def _robot_color(k: int) -> str:
     palette = (
-        "#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b",
-        "#e377c2", "#17becf", "#bcbd22", "#7f7f7f", "#d62728",
-    )  # fmt: skip
+        "#1f77b4",
+        "#ff7f0e",
+        "#2ca02c",
+        "#9467bd",
+        "#8c564b",
+        "#e377c2",
+        "#17becf",
+        "#bcbd22",
+        "#7f7f7f",
+        "#d62728",
+    )
     return palette[(int(k) - 1) % len(palette)]
 
 
@@ -114,7 +122,14 @@ def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 150) -> Pa
     """
     dest = Path(path)
     buf = io.BytesIO()
-    fig.savefig(buf, format=dest.suffix.lstrip(".").lower() or "png", dpi=dpi)
+    # bbox_inches="tight": legends placed outside the axes are never clipped.
+    fig.savefig(
+        buf,
+        format=dest.suffix.lstrip(".").lower() or "png",
+        dpi=dpi,
+        bbox_inches="tight",
+        pad_inches=0.12,
+    )
     _write_atomic(dest, buf.getvalue())
     return dest
 
@@ -124,6 +139,7 @@ def _write_atomic(dest: Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; figures are for sharing
         os.replace(tmp, dest)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -179,52 +195,104 @@ def draw_object(
     ax.update_datalim(v)
 
 
+def _discs(
+    ax: Any,
+    q: FloatArray,
+    ids: Sequence[int],
+    colors: Sequence[str],
+    *,
+    r: float,
+    size: float | None,
+    numbers: bool,
+    fontsize: float | None,
+    label: str | None,
+    zorder: float,
+    alpha: float,
+    text_color: str = "white",
+) -> None:
+    """Numbered discs: true radius ``r`` (``size=None``) or ``size``-point markers."""
+    from matplotlib.patches import Circle
+
+    if q.shape[0] == 0:
+        return
+    if size is None:
+        for i, (p, col) in enumerate(zip(q, colors, strict=True)):
+            ax.add_patch(
+                Circle(
+                    p,
+                    r,
+                    facecolor=col,
+                    edgecolor="white",
+                    lw=0.8,
+                    zorder=zorder,
+                    alpha=alpha,
+                    label=label if i == 0 else None,
+                )
+            )
+        fs = fontsize or 8
+    else:
+        ax.scatter(
+            q[:, 0],
+            q[:, 1],
+            s=size**2,
+            c=list(colors),
+            edgecolors="white",
+            linewidths=0.8,
+            zorder=zorder,
+            alpha=alpha,
+            label=label,
+        )
+        fs = fontsize or max(5.0, 0.55 * size)
+    if numbers:
+        for k, p in zip(ids, q, strict=True):
+            ax.annotate(
+                str(k),
+                p,
+                ha="center",
+                va="center",
+                fontsize=fs,
+                color=text_color,
+                fontweight="bold",
+                zorder=zorder + 0.1,
+            )
+    ax.update_datalim(np.vstack([q - r, q + r]))
+
+
 def draw_robots(
     ax: Any,
     positions: ArrayLike,
     robot_ids: Sequence[int] | None = None,
     *,
     r: float = 0.1,
+    size: float | None = 14.0,
     numbers: bool = True,
     color: str | None = None,
     label: str | None = "healthy robot",
-    fontsize: float = 8,
+    fontsize: float | None = None,
     zorder: float = 5,
     alpha: float = 1.0,
 ) -> None:
-    """Robots as discs of radius ``r``, numbered with their thesis numbers."""
-    from matplotlib.patches import Circle
+    """Healthy robots, numbered with their thesis numbers, each in its own colour.
 
+    ``size`` is the marker diameter in points (readable at any zoom); ``size=None``
+    draws discs of the true robot radius ``r`` (m) instead.
+    """
     q = np.asarray(positions, dtype=float).reshape(-1, 2)
     ids = list(robot_ids) if robot_ids is not None else list(range(1, q.shape[0] + 1))
-    for i, (k, p) in enumerate(zip(ids, q, strict=True)):
-        ax.add_patch(
-            Circle(
-                p,
-                r,
-                facecolor=color or _robot_color(k),
-                edgecolor="white",
-                lw=0.8,
-                zorder=zorder,
-                alpha=alpha,
-                label=label if i == 0 else None,
-            )
-        )
-        if numbers:
-            ax.annotate(
-                str(k),
-                p,
-                xytext=(0, 0),
-                textcoords="offset points",
-                ha="center",
-                va="center",
-                fontsize=fontsize,
-                color="white",
-                fontweight="bold",
-                zorder=zorder + 0.1,
-            )
-    if q.shape[0]:
-        ax.update_datalim(np.vstack([q - r, q + r]))
+    colors = [color or _robot_color(k) for k in ids]
+    _discs(
+        ax,
+        q,
+        ids,
+        colors,
+        r=r,
+        size=size,
+        numbers=numbers,
+        fontsize=fontsize,
+        label=label,
+        zorder=zorder,
+        alpha=alpha,
+    )
 
 
 def draw_failed_robots(
@@ -233,43 +301,46 @@ def draw_failed_robots(
     robot_ids: Sequence[int],
     *,
     r: float = 0.1,
+    size: float | None = 14.0,
     rho_o: float | None = None,
     label: str | None = "failed robot",
-    fontsize: float = 8,
+    fontsize: float | None = None,
     zorder: float = 5,
 ) -> None:
     """Failed robots as black discs with white numbers (Fig. 3.8), ranges dashed."""
     from matplotlib.patches import Circle
 
     q = np.asarray(positions, dtype=float).reshape(-1, 2)
-    for i, (k, p) in enumerate(zip(robot_ids, q, strict=True)):
-        ax.add_patch(
-            Circle(
-                p,
-                r,
-                facecolor=FAILED_FACE,
-                edgecolor="white",
-                lw=0.8,
-                zorder=zorder,
-                label=label if i == 0 else None,
-            )
-        )
-        ax.annotate(
-            str(k),
-            p,
-            ha="center",
-            va="center",
-            fontsize=fontsize,
-            color="white",
-            fontweight="bold",
-            zorder=zorder + 0.1,
-        )
-        if rho_o is not None:
+    ids = [int(k) for k in robot_ids]
+    _discs(
+        ax,
+        q,
+        ids,
+        [FAILED_FACE] * len(ids),
+        r=r,
+        size=size,
+        numbers=True,
+        fontsize=fontsize,
+        label=label,
+        zorder=zorder,
+        alpha=1.0,
+    )
+    if rho_o is not None:
+        for i, p in enumerate(q):
+            lab = "range of a failed robot" if i == 0 else None
             ax.add_patch(
-                Circle(p, rho_o, fill=False, ls=(0, (3, 3)), lw=0.7, edgecolor="0.35", zorder=2)
+                Circle(
+                    p,
+                    rho_o,
+                    fill=False,
+                    ls=(0, (3, 3)),
+                    lw=0.8,
+                    edgecolor="0.3",
+                    zorder=2,
+                    label=lab,
+                )
             )
-    if q.shape[0]:
-        ax.update_datalim(np.vstack([q - r, q + r]))
+            ax.update_datalim(np.vstack([p - rho_o, p + rho_o]))
 
 
 def draw_obstacles(
@@ -280,7 +351,8 @@ def draw_obstacles(
     rho_c: float | None = None,
     labels: bool = True,
     fontsize: float = 10,
-    failed_fontsize: float = 8,
+    failed_size: float | None = 14.0,
+    failed_fontsize: float | None = None,
 ) -> None:
     """Obstacles (discs), their repulsive ranges rho_o dashed and their labels.
 
@@ -303,6 +375,17 @@ def draw_obstacles(
                 zorder=4,
                 label="obstacle" if i == 0 else None,
             )
+        )
+        ax.plot(
+            [p[0]],
+            [p[1]],
+            marker="o",
+            ms=5,
+            color=OBSTACLE_FACE,
+            mec="#7f1d1d",
+            mew=0.8,
+            ls="none",
+            zorder=4,
         )
         if rho_o is not None:
             ax.add_patch(
@@ -340,6 +423,7 @@ def draw_obstacles(
             [o.position for o in failed],
             [int(o.failed_robot) for o in failed],  # type: ignore[arg-type]
             r=max(failed[0].radius, 1e-3),
+            size=failed_size,
             rho_o=rho_o,
             fontsize=failed_fontsize,
         )
@@ -355,9 +439,16 @@ def draw_centroids(
     """c_o (object centroid) and, with robots, c_r and the formation polygon (Fig. 2.1)."""
     c = polygon.centroid
     ax.plot(
-        [c[0]], [c[1]], marker="x", ms=9, mew=2.2, color=C_O_COLOR, ls="none",
-        label="$c_o$", zorder=7,
-    )  # fmt: skip
+        [c[0]],
+        [c[1]],
+        marker="x",
+        ms=9,
+        mew=2.2,
+        color=C_O_COLOR,
+        ls="none",
+        label="$c_o$",
+        zorder=7,
+    )
     if positions is None:
         return
     q = np.asarray(positions, dtype=float).reshape(-1, 2)
@@ -365,14 +456,29 @@ def draw_centroids(
         return
     cr = q.mean(axis=0)
     ax.plot(
-        [cr[0]], [cr[1]], marker="+", ms=12, mew=1.8, color=C_R_COLOR, ls="none",
-        label="$c_r$", zorder=7,
-    )  # fmt: skip
+        [cr[0]],
+        [cr[1]],
+        marker="+",
+        ms=12,
+        mew=1.8,
+        color=C_R_COLOR,
+        ls="none",
+        label="$c_r$",
+        zorder=7,
+    )
     if formation_polygon and q.shape[0] >= 3:
         order = angular_order(q, c)
         f = np.vstack([q[order], q[order[:1]]])
-        ax.plot(f[:, 0], f[:, 1], ls="--", lw=1.0, color=C_R_COLOR, alpha=0.6,
-                label="formation polygon", zorder=3)  # fmt: skip
+        ax.plot(
+            f[:, 0],
+            f[:, 1],
+            ls="--",
+            lw=1.0,
+            color=C_R_COLOR,
+            alpha=0.6,
+            label="formation polygon",
+            zorder=3,
+        )
 
 
 def draw_trajectories(
@@ -390,8 +496,15 @@ def draw_trajectories(
         p = np.asarray(path, dtype=float).reshape(-1, 2)
         if p.shape[0] < 2 or float(np.max(np.ptp(p, axis=0))) < 1e-9:
             continue
-        ax.plot(p[:, 0], p[:, 1], color=_robot_color(k), lw=lw, alpha=alpha, zorder=3,
-                label=label_first if first else None)  # fmt: skip
+        ax.plot(
+            p[:, 0],
+            p[:, 1],
+            color=_robot_color(k),
+            lw=lw,
+            alpha=alpha,
+            zorder=3,
+            label=label_first if first else None,
+        )
         first = False
         if arrows:
             s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
@@ -419,12 +532,29 @@ def draw_temporary_targets(
     p = np.asarray(points, dtype=float).reshape(-1, 2)
     if p.shape[0] == 0:
         return
-    ax.plot(p[:, 0], p[:, 1], marker="*", ms=size, color=TEMP_COLOR, mec="#8a5a00", mew=0.8,
-            ls="none", label=label, zorder=8)  # fmt: skip
+    ax.plot(
+        p[:, 0],
+        p[:, 1],
+        marker="*",
+        ms=size,
+        color=TEMP_COLOR,
+        mec="#8a5a00",
+        mew=0.8,
+        ls="none",
+        label=label,
+        zorder=8,
+    )
     if labels:
         for q, text in zip(p, labels, strict=False):
-            ax.annotate(text, q, xytext=(6, -10), textcoords="offset points", fontsize=8,
-                        color="#8a5a00", zorder=8)  # fmt: skip
+            ax.annotate(
+                text,
+                q,
+                xytext=(6, -10),
+                textcoords="offset points",
+                fontsize=8,
+                color="#8a5a00",
+                zorder=8,
+            )
     ax.update_datalim(p)
 
 
@@ -432,8 +562,17 @@ def draw_waypoints(ax: Any, waypoints: Sequence[Any], *, fontsize: float = 14) -
     """Waypoints (``mission.Waypoint``) as labelled diamonds (I, II, III of Fig. 5.1)."""
     for i, w in enumerate(waypoints):
         p = np.asarray(w.position, dtype=float)
-        ax.plot([p[0]], [p[1]], marker="D", ms=8, color=WAYPOINT_COLOR, mec="white",
-                ls="none", zorder=9, label="waypoint" if i == 0 else None)  # fmt: skip
+        ax.plot(
+            [p[0]],
+            [p[1]],
+            marker="D",
+            ms=8,
+            color=WAYPOINT_COLOR,
+            mec="white",
+            ls="none",
+            zorder=9,
+            label="waypoint" if i == 0 else None,
+        )
         ax.annotate(
             w.label,
             p,
@@ -459,15 +598,27 @@ def draw_force_magnitude(
     color: str = "#1f3b73",
     v_max: float | None = None,
     annotate: bool = True,
+    log: bool | None = None,
 ) -> None:
-    """|F| against time (Fig. 3.9, 3.10, 4.3, 5.2-5.4), with event markers on the curve."""
+    """|F| against time (Fig. 3.9, 3.10, 4.3, 5.2-5.4), with event markers on the curve.
+
+    ``log`` chooses a logarithmic |F| axis; by default it is used when the curve spans a
+    wide range (the uncapped transport force near obstacles), so that drops to ~0 at
+    local minima and the level of the speed cap v_max stay visible together.
+    """
     tt = np.asarray(t, dtype=float).reshape(-1)
     mm = np.asarray(magnitude, dtype=float).reshape(-1)
     ax.plot(tt, mm, color=color, lw=1.5, label=label, zorder=3)
     if v_max is not None:
         ax.axhline(v_max, color="0.5", ls=":", lw=1.0, zorder=1)
-        ax.annotate(r"$v_{max}$", (tt[0] if tt.size else 0.0, v_max), xytext=(2, 3),
-                    textcoords="offset points", fontsize=8, color="0.4")  # fmt: skip
+        ax.annotate(
+            r"$v_{max}$",
+            (tt[0] if tt.size else 0.0, v_max),
+            xytext=(2, 3),
+            textcoords="offset points",
+            fontsize=8,
+            color="0.4",
+        )
     used: set[str] = set()
     for e in events:
         style = EVENT_STYLE.get(e.kind)
@@ -477,9 +628,18 @@ def draw_force_magnitude(
             continue
         y = float(np.interp(e.t, tt, mm))
         marker, col, text = style
-        ax.plot([e.t], [y], marker=marker, ms=9 if marker != "*" else 13, color=col,
-                mec="white", mew=0.7, ls="none", zorder=5,
-                label=text if e.kind not in used else None)  # fmt: skip
+        ax.plot(
+            [e.t],
+            [y],
+            marker=marker,
+            ms=9 if marker != "*" else 13,
+            color=col,
+            mec="white",
+            mew=0.7,
+            ls="none",
+            zorder=5,
+            label=text if e.kind not in used else None,
+        )
         used.add(e.kind)
         if annotate and e.by and e.kind == "local_minimum":
             ax.annotate(
@@ -493,19 +653,52 @@ def draw_force_magnitude(
     ax.set_xlabel("time $t$ (s)")
     ax.set_ylabel("resultant force $|F|$ (m/s)")
     ax.grid(True, alpha=0.3)
-    ax.set_ylim(bottom=0)
+    finite = mm[np.isfinite(mm)]
+    top = float(np.max(finite)) if finite.size else 1.0
+    typical = float(np.median(finite)) if finite.size else 1.0
+    if log is None:
+        log = top > 50.0 * max(typical, 1e-9) or top > 1e3
+    if log:
+        ax.set_yscale("log")
+        ax.set_ylim(
+            max(float(np.min(finite[finite > 0])) if np.any(finite > 0) else 1e-3, 1e-3) * 0.5,
+            top * 2.0,
+        )
+    else:
+        ax.set_ylim(0, top * 1.08 if top > 0 else 1.0)
     if tt.size:
-        ax.set_xlim(tt[0], tt[-1] if tt[-1] > tt[0] else tt[0] + 1e-3)
+        span = float(tt[-1] - tt[0]) or 1e-3
+        ax.set_xlim(tt[0] - 0.015 * span, tt[-1] + 0.015 * span)
 
 
-def _finish_map(ax: Any, title: str | None, *, legend: bool = True, pad: float = 0.08) -> None:
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.autoscale_view()
-    x0, x1 = ax.get_xlim()
-    y0, y1 = ax.get_ylim()
+def _finish_map(
+    ax: Any,
+    title: str | None,
+    *,
+    legend: bool = True,
+    pad: float = 0.08,
+    limits: tuple[float, float, float, float] | None = None,
+    fit_width: float | None = None,
+) -> None:
+    """Equal aspect, padded limits (nothing clipped), labels, legend outside the axes.
+
+    ``fit_width`` (inches) resizes the figure so the map fills it without blank bands.
+    """
+    if limits is None:
+        ax.autoscale_view()
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+    else:
+        x0, x1, y0, y1 = limits
     dx, dy = (x1 - x0) * pad, (y1 - y0) * pad
     ax.set_xlim(x0 - dx, x1 + dx)
     ax.set_ylim(y0 - dy, y1 + dy)
+    ax.set_aspect("equal", adjustable="box")
+    if fit_width is not None:
+        w_axes = fit_width - (2.6 if legend else 1.0)
+        ratio = (y1 - y0 + 2 * dy) / max(x1 - x0 + 2 * dx, 1e-9)
+        height = min(max(w_axes * ratio + 1.1, 3.6), 11.0)
+        ax.figure.set_size_inches(fit_width, height)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.grid(True, alpha=0.25)
@@ -522,8 +715,13 @@ def _legend(ax: Any, **kw: Any) -> None:
         if lab and not lab.startswith("_") and lab not in seen:
             seen[lab] = h
     if seen:
-        opts = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8,
-                "framealpha": 0.9, "borderaxespad": 0.0}  # fmt: skip
+        opts = {
+            "loc": "upper left",
+            "bbox_to_anchor": (1.01, 1.0),
+            "fontsize": 8,
+            "framealpha": 0.9,
+            "borderaxespad": 0.0,
+        }
         opts.update(kw)
         ax.legend(list(seen.values()), list(seen), **opts)
 
@@ -550,7 +748,7 @@ def formation_figure(
     q = np.asarray(positions, dtype=float)
     draw_centroids(ax, polygon, q)
     draw_robots(ax, q, robot_ids, r=r)
-    _finish_map(ax, title or f"optimal formation of {q.shape[0]} robots")
+    _finish_map(ax, title or f"optimal formation of {q.shape[0]} robots", fit_width=figsize[0])
     return fig
 
 
@@ -589,7 +787,11 @@ def reconfiguration_figure(
     default = f"reconfiguration: robots {failed_ids} failed"
     if order:
         default += f"; order {'-'.join(str(k) for k in order)}"
-    _finish_map(ax, title or default)
+    lo = polygon.vertices.min(axis=0)
+    hi = polygon.vertices.max(axis=0)
+    m = max(rho_o or 0.0, 0.08 * float(np.max(hi - lo)))
+    limits = (lo[0] - m, hi[0] + m, lo[1] - m, hi[1] + m)
+    _finish_map(ax, title or default, limits=limits, pad=0.02, fit_width=figsize[0])
     return fig
 
 
@@ -617,7 +819,9 @@ def transport_figure(
     draw_robots(ax, last.final_robots, last.robot_ids, r=r, label=None)
     draw_waypoints(ax, waypoints)
     ok = all(leg.success for leg in legs)
-    _finish_map(ax, title or f"transport: {'goal reached' if ok else 'failed'}")
+    _finish_map(
+        ax, title or f"transport: {'goal reached' if ok else 'failed'}", fit_width=figsize[0]
+    )
     return fig
 
 
@@ -628,8 +832,15 @@ def _draw_legs(ax: Any, legs: Sequence[Any], *, outlines: int = 8) -> None:
     tlabels: list[str] = []
     for n_leg, leg in enumerate(legs):
         c = np.asarray(leg.centroid, dtype=float)
-        ax.plot(c[:, 0], c[:, 1], color=C_O_COLOR, lw=1.6, alpha=0.9, zorder=3,
-                label="path of $c_o$" if n_leg == 0 else None)  # fmt: skip
+        ax.plot(
+            c[:, 0],
+            c[:, 1],
+            color=C_O_COLOR,
+            lw=1.6,
+            alpha=0.9,
+            zorder=3,
+            label="path of $c_o$" if n_leg == 0 else None,
+        )
         paths = {k: leg.robots[:, i, :] for i, k in enumerate(leg.robot_ids)}
         draw_trajectories(ax, paths, lw=0.8, alpha=0.55, arrows=False)
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
@@ -638,8 +849,17 @@ def _draw_legs(ax: Any, legs: Sequence[Any], *, outlines: int = 8) -> None:
                 k = int(np.searchsorted(s, frac * s[-1]))
                 k = min(k, c.shape[0] - 1)
                 v = leg.polygon_at(k).vertices
-                ax.add_patch(Polygon(v, closed=True, fill=False, edgecolor=OBJECT_EDGE,
-                                     lw=0.7, alpha=0.35, zorder=1.2))  # fmt: skip
+                ax.add_patch(
+                    Polygon(
+                        v,
+                        closed=True,
+                        fill=False,
+                        edgecolor=OBJECT_EDGE,
+                        lw=0.7,
+                        alpha=0.35,
+                        zorder=1.2,
+                    )
+                )
         for tt in leg.temporary_targets:
             temps.append(np.asarray(tt.centroid, dtype=float))
             tlabels.append(f"T{len(temps)}")
@@ -674,7 +894,7 @@ def mission_figure(
     legs = [s.result for s in mission.stages if s.kind == "transport"]
     _draw_legs(ax, legs, outlines=outlines)
     draw_object(ax, mission.polygon, label="object (start)", zorder=1.5, alpha=0.9)
-    draw_robots(ax, mission.initial_positions, mission.robot_ids, r=r, fontsize=6.5)
+    draw_robots(ax, mission.initial_positions, mission.robot_ids, r=r, size=10)
     for stage in mission.stages:
         if stage.kind != "reconfiguration":
             continue
@@ -685,17 +905,17 @@ def mission_figure(
         ids, _, final = _reconf_positions(res)
         failed_now = set(_attr(res, "failed", ()))
         keep = [i for i, k in enumerate(ids) if k not in failed_now]
-        draw_robots(ax, final[keep], [ids[i] for i in keep], r=r, fontsize=6.5, label=None)
+        draw_robots(ax, final[keep], [ids[i] for i in keep], r=r, size=10, label=None)
     draw_object(ax, mission.final_polygon, face=None, lw=2.0, label="object (end)", zorder=1.6)
-    draw_robots(ax, mission.final_positions, mission.survivors, r=r, fontsize=6.5, label=None)
-    draw_obstacles(ax, mission.failed_obstacles, rho_o=None, failed_fontsize=6.5)
+    draw_robots(ax, mission.final_positions, mission.survivors, r=r, size=10, label=None)
+    draw_obstacles(ax, mission.failed_obstacles, rho_o=rho, failed_size=10)
     draw_waypoints(ax, mission.waypoints)
     status = "success" if mission.success else "FAILED"
     default = (
         f"mission {' -> '.join(w.label for w in mission.waypoints)}: {status}, "
         f"t = {mission.t_end:.2f} s, failed robots {list(mission.failed) or 'none'}"
     )
-    _finish_map(ax, title or default)
+    _finish_map(ax, title or default, pad=0.04, fit_width=figsize[0])
     return fig
 
 
@@ -922,15 +1142,17 @@ def animate_run(
     *,
     fps: int = 12,
     max_frames: int = 160,
-    dpi: int = 80,
+    dpi: int = 100,
     figsize: tuple[float, float] = (10.0, 5.6),
+    marker: float = 11.0,
 ) -> Path:
     """Write a GIF of the run (matplotlib + the pillow writer), atomically.
 
     Frames are sampled uniformly in *simulation step* over the stages (so slow
     repositioning and fast transport both get frames), at most ``max_frames``.
-    Shows the object, obstacles with ranges, failed robots, healthy robots numbered,
-    the centroid's trail, the active temporary target and a caption with the time.
+    Shows the object, obstacles with ranges, failed robots, healthy robots numbered
+    (``marker``-point discs), the centroid's trail, the active temporary target and a
+    caption with the time and stage.
     """
     from matplotlib.animation import PillowWriter
     from matplotlib.patches import Circle, Polygon
@@ -961,15 +1183,32 @@ def animate_run(
     for o in fail_obs:
         all_pts.append(o.position[None, :])
     ax.update_datalim(np.vstack(all_pts))
-    _finish_map(ax, None, legend=False, pad=0.05)
-    poly_patch = Polygon(np.zeros((3, 2)), closed=True, facecolor=OBJECT_FACE,
-                         edgecolor=OBJECT_EDGE, lw=1.8, alpha=0.85, zorder=1.5)  # fmt: skip
+    _finish_map(ax, None, legend=False, pad=0.05, fit_width=figsize[0])
+    poly_patch = Polygon(
+        np.zeros((3, 2)),
+        closed=True,
+        facecolor=OBJECT_FACE,
+        edgecolor=OBJECT_EDGE,
+        lw=1.8,
+        alpha=0.85,
+        zorder=1.5,
+    )
     ax.add_patch(poly_patch)
     (trail,) = ax.plot([], [], color=C_O_COLOR, lw=1.4, zorder=3)
-    temp_mark, = ax.plot([], [], marker="*", ms=14, color=TEMP_COLOR, mec="#8a5a00", ls="none",
-                         zorder=8)  # fmt: skip
-    caption = ax.text(0.01, 0.99, "", transform=ax.transAxes, va="top", ha="left", fontsize=10,
-                      bbox={"fc": "white", "ec": "0.7", "alpha": 0.9}, zorder=10)  # fmt: skip
+    (temp_mark,) = ax.plot(
+        [], [], marker="*", ms=14, color=TEMP_COLOR, mec="#8a5a00", ls="none", zorder=8
+    )
+    caption = ax.text(
+        0.01,
+        0.99,
+        "",
+        transform=ax.transAxes,
+        va="top",
+        ha="left",
+        fontsize=10,
+        bbox={"fc": "white", "ec": "0.7", "alpha": 0.9},
+        zorder=10,
+    )
     dynamic: list[Any] = []
     trail_pts: list[FloatArray] = []
     fault_times = {int(e.robot): e.t for e in getattr(result, "events", []) if e.kind == "fault"}
@@ -992,28 +1231,81 @@ def animate_run(
                 for art in dynamic:
                     art.remove()
                 dynamic.clear()
-                for o in fail_obs:
-                    if fault_times.get(int(o.failed_robot), -1.0) <= t + 1e-9 or not fault_times:
-                        c1 = Circle(o.position, max(o.radius, r), facecolor="black", zorder=5)
-                        c2 = Circle(o.position, rho, fill=False, ls=(0, (3, 3)), lw=0.6,
-                                    edgecolor="0.4", zorder=2)  # fmt: skip
-                        ax.add_patch(c1)
+                gone = [
+                    o
+                    for o in fail_obs
+                    if not fault_times or fault_times.get(int(o.failed_robot), -1.0) <= t + 1e-9
+                ]
+                if gone:
+                    fq = np.array([o.position for o in gone])
+                    dynamic.append(
+                        ax.scatter(
+                            fq[:, 0],
+                            fq[:, 1],
+                            s=marker**2,
+                            c="black",
+                            edgecolors="white",
+                            linewidths=0.6,
+                            zorder=5,
+                        )
+                    )
+                    for o in gone:
+                        c2 = Circle(
+                            o.position,
+                            rho,
+                            fill=False,
+                            ls=(0, (3, 3)),
+                            lw=0.6,
+                            edgecolor="0.4",
+                            zorder=2,
+                        )
                         ax.add_patch(c2)
-                        dynamic += [c1, c2]
-                for k, p in zip(ids, q, strict=True):
-                    c = Circle(p, r, facecolor=_robot_color(k), edgecolor="white", lw=0.6,
-                               zorder=6)  # fmt: skip
-                    ax.add_patch(c)
-                    dynamic.append(c)
-                    dynamic.append(ax.text(p[0], p[1], str(k), ha="center", va="center",
-                                           fontsize=6, color="white", fontweight="bold",
-                                           zorder=6.1))  # fmt: skip
+                        dynamic.append(c2)
+                        dynamic.append(
+                            ax.text(
+                                *o.position,
+                                str(o.failed_robot),
+                                ha="center",
+                                va="center",
+                                fontsize=0.55 * marker,
+                                color="white",
+                                fontweight="bold",
+                                zorder=5.1,
+                            )
+                        )
+                qa = np.asarray(q, dtype=float).reshape(-1, 2)
+                dynamic.append(
+                    ax.scatter(
+                        qa[:, 0],
+                        qa[:, 1],
+                        s=marker**2,
+                        c=[_robot_color(k) for k in ids],
+                        edgecolors="white",
+                        linewidths=0.6,
+                        zorder=6,
+                    )
+                )
+                for k, p in zip(ids, qa, strict=True):
+                    dynamic.append(
+                        ax.text(
+                            p[0],
+                            p[1],
+                            str(k),
+                            ha="center",
+                            va="center",
+                            fontsize=0.55 * marker,
+                            color="white",
+                            fontweight="bold",
+                            zorder=6.1,
+                        )
+                    )
                 if trail_pts:
                     tp = np.array(trail_pts)
                     trail.set_data(tp[:, 0], tp[:, 1])
                 temp_mark.set_data(([temp[0]], [temp[1]]) if temp is not None else ([], []))
                 caption.set_text(f"t = {t:6.2f} s   {text}")
                 writer.grab_frame()
+        os.chmod(tmp, 0o644)
         os.replace(tmp, dest)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
