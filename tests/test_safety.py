@@ -432,3 +432,33 @@ def test_result_as_dict_is_json_able():
     assert isinstance(r, SafetyResult)
     d = json.loads(json.dumps(r.as_dict()))
     assert d["status"] == "ok" and d["clearance"] is None and d["command"][0] == pytest.approx(5)
+
+
+# -- the benchmark's own checks (no timing assertions) -----------------------------------
+def test_bench_rows_are_complete_and_verified():
+    from mrs_convex.bench.safety import bench_safety
+
+    rows = bench_safety([4], 2, True, backends=["daqp", "qpsolvers/quadprog"], repeats=1)
+    assert len(rows) == 3 * 2 * 2  # methods x backends x modes
+    for r in rows:
+        assert r["feasible_rate"] == 1.0 and r["verified_rate"] == 1.0, r
+        assert r["failures"] == []
+        assert r["max_dev"] < 1e-6  # quadprog and daqp agree
+        assert r["time"]["min"] <= r["time"]["median"] <= r["time"]["max"]
+        assert r["mode"] == "filter" or r["fast_rate"] == 0.0
+        assert r["rows"] > 0
+
+
+def test_bench_independent_check_rejects_an_unsafe_command():
+    from mrs_convex.bench.safety import _call, _check, safety_instance
+
+    inst = safety_instance(4, 0, method="transport")
+    f = make(dt=0.002)
+    good = _call(f, "transport", inst)
+    assert _check(good, "transport", inst, f)
+    # head straight for the nearest obstacle at v_max
+    d = inst["obstacles"][None] - inst["robots"][:, None]
+    i, j = np.unravel_index(np.argmin(np.linalg.norm(d, axis=-1)), d.shape[:2])
+    bad_cmd = 10.0 * d[i, j] / np.linalg.norm(d[i, j])
+    bad = SafetyResult(bad_cmd, True, 1.0, 0.0, "ok")
+    assert not _check(bad, "transport", inst, f)

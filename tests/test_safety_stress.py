@@ -182,3 +182,43 @@ def test_filter_is_a_no_op_on_the_thesis_nominal_run(dt):
         square, [1.0, 1.0], np.array([3.0, 2.5]), np.zeros((0, 2)), params, dt, filt
     )
     np.testing.assert_allclose(path, raw)
+
+
+# -- through the real stage loops ---------------------------------------------------------
+def test_transport_stage_fails_raw_and_succeeds_filtered():
+    from mrs_convex import MotionParams, Obstacle
+    from mrs_convex.transport import transport
+
+    poly = ConvexPolygon([[-0.8, -0.6], [0.8, -0.6], [0.8, 0.6], [-0.8, 0.6]])
+    robots = np.array([[-0.6, -0.4], [0.6, -0.4], [0.6, 0.4], [-0.6, 0.4]])
+    obstacles = [Obstacle("A", np.array([2.5, 0.55]))]
+    motion = MotionParams(dt=0.1)  # Table 4.1 IAPF, 1 m per step at v_max
+    raw = transport(poly, robots, [5.0, 0.0], obstacles, motion=motion)
+    assert not raw.success and "collision" in raw.failure
+    assert raw.min_clearance < RHO_C
+    safe = transport(poly, robots, [5.0, 0.0], obstacles, motion=motion, safety=SafetyParams())
+    assert safe.success and safe.failure is None
+    assert safe.min_clearance >= RHO_C
+    assert any(safe.safety_changed)
+    assert [e.kind for e in safe.events][-1] == "goal_reached"
+
+
+def test_reconfigure_stage_fails_raw_and_succeeds_filtered():
+    from mrs_convex import MotionParams, Obstacle
+    from mrs_convex.reposition import reconfigure
+
+    positions = np.array([[1.0, 1.0], [3.0, 0.8], [3.2, 2.3], [1.2, 2.4], [2.2, 1.6]])
+    targets = np.array([[3.85, 0.12], [3.4, 2.5], [1.0, 2.5], [0.8, 0.6]])  # one by a corner
+    obstacles = [Obstacle("A", np.array([3.4, 0.5]))]
+    kw = {
+        "iapf": CORNER_CASE["params"],
+        "motion": MotionParams(dt=CORNER_CASE["dt"]),
+        "targets": targets,
+    }
+    raw = reconfigure(PENTAGON, positions, [5], obstacles, **kw)
+    assert not raw.success and "collided with A" in raw.failure
+    safe = reconfigure(PENTAGON, positions, [5], obstacles, safety=SafetyParams(), **kw)
+    assert safe.success and safe.failure is None
+    assert sum(e.kind == "reached" for e in safe.events) == 4
+    assert safe.min_clearance >= RHO_C and safe.min_boundary_margin >= 0
+    assert safe.min_balance_margin > 0
