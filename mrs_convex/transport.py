@@ -377,8 +377,10 @@ def _jsonable(value: Any) -> Any:
 class TransportResult:
     """Record of one rigid-body transport leg (ch. 4).
 
-    Per-step arrays share the first axis T (one row per integration step, the state
-    *before* the step, plus the final state). Times are mission times (``t0 + k dt``).
+    Per-step arrays share the first axis T: row k is the state at mission time
+    ``t0 + k dt``, the forces there and the command integrated from it. The last row is
+    the state in which the leg ended (goal reached, stopped or failed); its command is
+    zero. The object at step k is :meth:`polygon_at`.
 
     Attributes
     ----------
@@ -430,7 +432,8 @@ class TransportResult:
         Number of temporary targets taken.
     safety_changed, safety_correction, safety_qp_time, safety_status
         (T,) per step when the safety filter ran (else ``None``): whether it changed
-        the command, |u - u_nom| (m/s), QP time (s) and its status.
+        the command, |u - u_nom| (m/s), QP time (s) and its status (``"none"`` on the
+        last row, where no command is filtered).
     clearance_margin
         (T,) ``clearance`` minus the collision range kept (``SafetyParams.clearance``
         or rho_c), m.
@@ -932,6 +935,8 @@ def transport(
             cmd = np.zeros(2)
         if status is None and k >= max_steps:
             fail(t, f"time limit: the goal was not reached in max_time = {motion.max_time} s")
+        if status is not None:
+            cmd = np.zeros(2)  # the leg ends here: nothing is integrated
         if status is None and filt is not None:
             s_res = filt.filter_transport(q, cmd, xy)
             cmd = np.asarray(s_res.command, dtype=float)
