@@ -491,6 +491,7 @@ def _move_robot(
             temp, goal = None, target.copy()
             stall.reset()
         forces = robot_forces(q, goal, polygon, obs, iapf, c_o)
+        force_goal = goal.copy()
         if not done:
             tol = motion.temp_tol if temp is not None else motion.goal_tol
             by_force = local_minimum_condition(forces.total, q, goal, motion, tol=tol)
@@ -524,6 +525,15 @@ def _move_robot(
                         failure = f"robot {robot} trapped at {np.round(q, 4).tolist()}: " + str(
                             choice.reason
                         )
+                        edge_t = float(polygon.boundary_distance(target))
+                        if inv.size == 0 and edge_t < iapf.rho_e:
+                            failure += (
+                                f"; its target lies {edge_t:.4f} m from the object boundary, "
+                                f"inside the edge field (rho_e = {iapf.rho_e} m), where Eq. "
+                                "3.10 holds the robot back: solve the formation with a "
+                                "boundary margin (FormationParams.margin, e.g. the robot "
+                                "radius)"
+                            )
                     else:
                         temp = choice.target
                         goal = temp.copy()
@@ -547,7 +557,8 @@ def _move_robot(
                                 detail={**{k: v for k, v in info.items() if k != "t"}},
                             )
                         )
-                        forces = robot_forces(q, goal, polygon, obs, iapf, c_o)
+                        # The new goal acts from the next step on: this sample keeps the
+                        # trapped forces (|F| ~ 0, point b of Fig. 3.9) and their command.
         nominal = forces.command
         command = nominal
         s_changed, s_corr, s_time, s_status = False, 0.0, 0.0, "off"
@@ -573,7 +584,7 @@ def _move_robot(
         # -- record ----------------------------------------------------------------------
         log.times.append(t)
         log.path.append(q.copy())
-        log.goal.append(goal.copy())
+        log.goal.append(force_goal)
         log.att.append(forces.att)
         log.rep_o.append(forces.rep_o)
         log.rep_e.append(forces.rep_e)
@@ -681,7 +692,11 @@ def reconfigure(
         Environment obstacles (``geometry.Obstacle``), e.g. ``A``, ``B``, or robots that
         failed earlier.
     formation
-        Table 2.1 parameters of the new formation (Eq. 3.2).
+        Table 2.1 parameters of the new formation (Eq. 3.2). The default is Table 2.1 with
+        ``margin = r`` (0.1 m): spots exactly on the boundary (``margin = 0``, Eq. 2.8)
+        cannot be reached under the IAPF, whose edge repulsion (Eq. 3.10) grows as
+        ``1/rho_e'`` there and stops a robot about 0.14 m short (measured with Table 3.1:
+        targets 0.04 m or more inside the boundary are reached within ``goal_tol``).
     iapf
         Table 3.1 (default ``IAPFParams()``).
     motion
@@ -718,7 +733,10 @@ def reconfigure(
     SolverError
         The formation solver or the safety filter failed.
     """
-    formation = FormationParams() if formation is None else formation
+    if formation is None:
+        # A body radius inside the object: with margin 0 the optimal spots lie on the
+        # boundary, where the edge field of Eq. 3.10 stops the robots ~0.14 m short.
+        formation = FormationParams(margin=FormationParams().r)
     iapf = IAPFParams() if iapf is None else iapf
     motion = MotionParams() if motion is None else motion
     for name, value, cls in (
@@ -855,7 +873,7 @@ def reconfigure(
                     robot,
                     t,
                     by=nb if blocker is None else (blocker,),
-                    detail={"reason": reason, **decision.to_dict(other_labels)},
+                    detail={**decision.to_dict(other_labels), "reason": reason},
                 )
             )
             logger.info("robot %d deferred: %s", robot, reason)
