@@ -37,6 +37,16 @@ _EXPORTS: dict[str, str] = {
     "FormationResult": "formation",
     "robot_forces": "iapf",
     "transport_forces": "iapf",
+    "choose_temporary_target": "iapf",
+    "assign_targets": "assignment",
+    "Assignment": "assignment",
+    "reposition_feasible": "balance",
+    "BalanceDecision": "balance",
+    "RepositionQueue": "balance",
+    "plan_order": "balance",
+    "reconfigure": "reposition",
+    "ReconfigurationResult": "reposition",
+    "RobotMove": "reposition",
     "transport": "transport",
     "TransportResult": "transport",
     "mrs_temporary_target": "transport",
@@ -62,8 +72,11 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     )
     from .formation import FormationResult, solve_formation
     from .geometry import ConvexPolygon, Obstacle
-    from .iapf import robot_forces, transport_forces
+    from .assignment import Assignment, assign_targets
+    from .balance import BalanceDecision, RepositionQueue, plan_order, reposition_feasible
+    from .iapf import choose_temporary_target, robot_forces, transport_forces
     from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+    from .reposition import ReconfigurationResult, RobotMove, reconfigure
     from .safety import SafetyFilter, SafetyResult
     from .transport import TransportResult, mrs_temporary_target, transport
 
