@@ -61,6 +61,8 @@ _EXPORTS: dict[str, str] = {
 __all__ = ["__version__", *sorted(_EXPORTS)]
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from .assignment import Assignment, assign_targets
+    from .balance import BalanceDecision, RepositionQueue, plan_order, reposition_feasible
     from .events import Event
     from .exceptions import (
         InfeasibleError,
@@ -72,8 +74,6 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     )
     from .formation import FormationResult, solve_formation
     from .geometry import ConvexPolygon, Obstacle
-    from .assignment import Assignment, assign_targets
-    from .balance import BalanceDecision, RepositionQueue, plan_order, reposition_feasible
     from .iapf import choose_temporary_target, robot_forces, transport_forces
     from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
     from .reposition import ReconfigurationResult, RobotMove, reconfigure
