@@ -42,11 +42,17 @@ Obstacles and failed robots are constants, never decision variables. During tran
 one common velocity :math:`v \in \mathbb{R}^2` serves all robots (Eq. 4.3): only the
 clearance rows of every robot remain (keep-in is automatic for a rigid translation).
 
+The guarantee holds at the integration steps. Keep-in and balance regions are convex, so
+the straight segment between two accepted steps stays inside them too; the clearance
+discs are not, so between two steps a robot may cut into a disc by at most the sagitta
+:math:`\rho - \sqrt{\rho^2 - (\|u\| \Delta t / 2)^2} \approx \|u\|^2 \Delta t^2 / (8 \rho)`
+(1.7e-4 m at 10 m/s, dt = 2 ms, rho = 0.3 m).
+
 Rows implied by the speed box are dropped before the solve (exactly: a row
 :math:`a^\top u \ge -\frac{\gamma}{\Delta t} h` with unit :math:`a` holds for every
 :math:`u` in the box when :math:`h \ge \sqrt{2}\, v_{max} \Delta t / \gamma`, twice
-that for a pairwise row), and when :math:`u_{nom}` already satisfies every row it is returned as is
-without a solve (the *fast path*; ``SafetyResult.fast_path`` says so).
+that for a pairwise row), and when :math:`u_{nom}` already satisfies every row it is
+returned as is without a solve (the *fast path*; ``SafetyResult.fast_path`` says so).
 
 **Verification.** Every backend answer is checked against the rows and the box before it
 is used: it is accepted when it is finite and no row or bound is violated by more than
@@ -77,7 +83,13 @@ called directly on preallocated dense arrays), ``"qpsolvers/<name>"`` or any bar
 qpsolvers name (``"osqp"``, ``"proxqp"``, ``"quadprog"``, ``"piqp"``, ``"clarabel"``,
 ``"highs"``, ``"ecos"``, ``"scs"``, ...) through :func:`qpsolvers.solve_problem`, and
 ``"cvxpy"`` / ``"cvxpy/<SOLVER>"``: a cvxpy Parameter (DPP) problem built once per shape
-(rows padded to a power of two) and re-solved.
+(rows padded to a power of two) and re-solved. Dense matrices go to the dense solvers,
+CSC matrices to the sparse-only ones (OSQP, SCS, Clarabel, HiGHS). Measured with
+:func:`mrs_convex.bench.safety.bench_safety` (n = 12 robots, 10 obstacles, every step
+solving, median wall time per step on a loaded 2-core machine): DAQP direct 45-110 us
+(mover / transport / 12 movers), quadprog 75-140 us, PIQP 90-190 us, DAQP through
+qpsolvers 65-120 us, OSQP 0.65-0.85 ms, Clarabel 1.0-1.6 ms, cvxpy 1.3-2.7 ms; every
+backend's answers verified in every step.
 """
 
 from __future__ import annotations
@@ -510,7 +522,7 @@ class SafetyFilter:
         self.rho = float(safety.clearance if safety.clearance is not None else iapf.rho_c)
         self.v_max = float(iapf.v_max)
         #: rows with h >= _h_max hold for every u in the box (||a||_1 <= sqrt 2), m
-        self._h_max = math.sqrt(2.0) * self.v_max / self.rate * (1.0 - 1e-12)
+        self._h_max = math.sqrt(2.0) * self.v_max / self.rate * (1.0 + 1e-12)
         self.backend = _make_backend(safety.backend)
         self._fallback: _Backend | None = None
         if safety.fallback is not None and safety.fallback != safety.backend:
