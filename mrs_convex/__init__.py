@@ -56,6 +56,15 @@ _EXPORTS: dict[str, str] = {
     "generate_mission": "campaign",
     "CampaignError": "campaign",
     "CampaignResult": "campaign",
+    "run_mission": "mission",
+    "MissionResult": "mission",
+    "MissionStage": "mission",
+    "Waypoint": "mission",
+    "Fault": "mission",
+    "load_scenario": "scenario",
+    "run_scenario": "scenario",
+    "Scenario": "scenario",
+    "ScenarioRun": "scenario",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]

@@ -200,7 +200,10 @@ def _params(
                 options[name] = value
             continue
         default = getattr(base, name)
-        if isinstance(default, bool):
+        field_type = str(names[name].type)
+        if value is None and "None" in field_type:
+            overrides[name] = None  # optional fields (SafetyParams.clearance) in a dict
+        elif isinstance(default, bool):
             if not isinstance(value, bool):
                 raise _fail(sub, value, "true or false")
             overrides[name] = value
