@@ -60,7 +60,9 @@ def _called_names(target: str) -> set[str]:
 
 def _summary(func: object | None) -> str:
     doc = inspect.getdoc(func) if func is not None else None
-    return doc.split("\n\n")[0].replace("\n", " ") if doc else "(not available yet)"
+    return (
+        doc.split("\n\n")[0].replace("\n", " ").replace("``", "") if doc else "(not available yet)"
+    )
 
 
 @figure("fig_1_1")
@@ -72,13 +74,13 @@ def fig_1_1(ctx: Context) -> FigureResult:
     ax.axis("off")
     checks = Checks()
     funcs = [_resolve(t) for *_, t in STAGES]
-    xs = [3.0, 8.3, 13.6, 18.9]
+    xs = [2.6, 8.2, 13.8, 19.4]
     y = 5.2
     for (stage, title, ref, target), func, x in zip(STAGES, funcs, xs, strict=True):
         ax.add_patch(
             FancyBboxPatch(
-                (x - 2.4, y - 2.6),
-                4.8,
+                (x - 2.2, y - 2.6),
+                4.4,
                 5.2,
                 boxstyle="round,pad=0.05,rounding_size=0.4",
                 fc="#e6eef7" if func is not None else "#f7e6e6",
@@ -100,7 +102,7 @@ def fig_1_1(ctx: Context) -> FigureResult:
             family="monospace",
             color="#35608a",
         )
-        doc = textwrap.fill(_summary(func), 34)
+        doc = textwrap.fill(_summary(func), 32)
         ax.text(x, y - 1.75, "\n".join(doc.splitlines()[:4]), ha="center", va="top", fontsize=6.5)
         checks.add(
             f"stage_{stage[-1]}_function_exists",
@@ -135,7 +137,7 @@ def fig_1_1(ctx: Context) -> FigureResult:
         color="firebrick",
     )
     ax.text(
-        xs[0] - 2.4,
+        xs[0] - 2.2,
         y + 3.2,
         "Start: all robots in the initial optimal formation (Stage 1) carry the object",
         fontsize=9,
@@ -162,7 +164,7 @@ def fig_2_1(ctx: Context) -> FigureResult:
     poly, q = run.polygon, np.asarray(run.formation.positions, dtype=float)
     v = poly.vertices
     c_o, c_r = poly.centroid, q.mean(axis=0)
-    fig, ax = new_figure(6.8, 5.6)
+    fig, ax = new_figure(9.0, 5.6)
     draw_object(ax, v, vertex_labels=True)
     draw_robots(ax, q, range(1, len(q) + 1), radius=run.scenario.formation.r, prefix="")
     for i, p in enumerate(q, start=1):
@@ -182,7 +184,7 @@ def fig_2_1(ctx: Context) -> FigureResult:
     ax.set_xlim(-0.6, max(v[:, 0].max(), q[:, 0].max()) + 0.6)
     ax.set_ylim(-0.6, max(v[:, 1].max(), q[:, 1].max()) + 0.6)
     finish_axes(ax, f"Fig. 2.1 - MRS transporting an object ({poly.k} vertices, {len(q)} robots)")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
 
     checks = Checks()
     area, c_indep = shoelace(v)
@@ -205,7 +207,7 @@ def fig_2_2(ctx: Context) -> FigureResult:
     a_all, b_all = q[order], np.roll(q[order], -1, axis=0)
     d_lib = edge_distance(a_all, b_all, c_o)  # the library's distance (Eq. 2.3)
 
-    fig, ax = new_figure(7.2, 5.8)
+    fig, ax = new_figure(10.0, 5.8)
     draw_object(ax, poly.vertices, alpha=0.6)
     ax.add_patch(
         Polygon(
@@ -270,7 +272,7 @@ def fig_2_2(ctx: Context) -> FigureResult:
     ax.plot(*c_o, "x", ms=10, mew=2, color="black", label="$C_o$ object centroid")
     ax.annotate("$C_o$", c_o + np.array([-0.3, 0.1]), fontsize=10)
     finish_axes(ax, r"Fig. 2.2 - $d_{ce_i}\,\|Q_iQ_{i+1}\| = \|Q_iQ_{i+1} \times Q_iC_o\|$")
-    ax.legend(loc="lower right", fontsize=7.5)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
 
     drawn_a, lib_a, ratio_a = np.array(drawn), np.asarray(d_lib), np.array(par_ratio)
     err_lib = float(np.max(np.abs(drawn_a - lib_a)))
@@ -315,14 +317,14 @@ def fig_2_3(ctx: Context) -> FigureResult:
     m = poly.halfplanes  # rows (a_j, b_j, c_j), Eq. 2.7/2.9
     k = poly.k
     lo, hi = v.min(axis=0) - 0.7, v.max(axis=0) + 0.7
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 41), np.linspace(lo[1], hi[1], 41))
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 31), np.linspace(lo[1], hi[1], 31))
     samples = np.column_stack([gx.ravel(), gy.ravel()])
     vals = np.column_stack([samples, np.ones(len(samples))]) @ m.T  # (s, k)
     inside_eq28 = np.all(vals <= 0, axis=1)
     inside_path = MplPath(np.vstack([v, v[:1]]), closed=True).contains_points(samples)
     boundary = np.abs(poly.boundary_distance(samples)) < 1e-3
 
-    fig, ax = new_figure(7.0, 6.0)
+    fig, ax = new_figure(9.6, 6.0)
     # left half-plane of edge O_1 O_2, shaded
     a, b = v[0], v[1]
     d = (b - a) / np.linalg.norm(b - a)
@@ -349,24 +351,17 @@ def fig_2_3(ctx: Context) -> FigureResult:
         mid = (p0 + p1) / 2
         dj = (p1 - p0) / np.linalg.norm(p1 - p0)
         nl = np.array([-dj[1], dj[0]])
-        ax.annotate(
-            "$-$",
-            mid + 0.22 * nl,
-            ha="center",
-            va="center",
-            fontsize=11,
-            color="tab:green",
-            fontweight="bold",
-        )
-        ax.annotate(
-            "$+$",
-            mid - 0.22 * nl,
-            ha="center",
-            va="center",
-            fontsize=11,
-            color="tab:red",
-            fontweight="bold",
-        )
+        for sign, side, col in (("\u2212", 1.0, "tab:green"), ("+", -1.0, "tab:red")):
+            ax.annotate(
+                sign,
+                mid + side * 0.26 * nl,
+                ha="center",
+                va="center",
+                fontsize=11,
+                color=col,
+                fontweight="bold",
+                bbox={"boxstyle": "circle,pad=0.15", "fc": "white", "ec": col, "lw": 0.8},
+            )
     ok = samples[inside_eq28]
     bad = samples[~inside_eq28]
     ax.plot(
@@ -385,7 +380,7 @@ def fig_2_3(ctx: Context) -> FigureResult:
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     finish_axes(ax, "Fig. 2.3 - CCW polygon: interior on the left of every $\\vec{O_jO_{j+1}}$")
-    ax.legend(loc="lower right", fontsize=7.5, framealpha=0.9)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
 
     checks = Checks()
     area, _ = shoelace(v)
@@ -448,7 +443,7 @@ def _formation_figure(ctx: Context, key: str, n: int, k: int, letter: str) -> Fi
     c_o = poly.centroid
     from mrs_convex.geometry import angular_order
 
-    fig, ax = new_figure(6.8, 6.0)
+    fig, ax = new_figure(8.6, 6.0)
     draw_object(ax, poly.vertices)
     order = angular_order(q, c_o)
     ax.add_patch(
@@ -471,7 +466,7 @@ def _formation_figure(ctx: Context, key: str, n: int, k: int, letter: str) -> Fi
         f"Fig. {key[4:].replace('_', '.')} - optimal formation of {n} robots, {k} vertices "
         f"({letter})\nobjective Eq. 2.1 = {res.objective:.3f}, {res.method}/{res.backend}",
     )
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     checks = Checks()
     check_formation(checks, run, n, k)
     return FigureResult(

@@ -123,7 +123,7 @@ def fig_3_1(ctx: Context) -> FigureResult:
         label=rf"resultant $F$ (Eq. 3.11): {np.linalg.norm(total):.2f} m/s",
     )
     finish_axes(ax, f"(a) forces on robot {mover} (arrows {scale:.3f} m per m/s)")
-    box = np.vstack([q, q + total * scale, obs[env], c_o[None], goal[None]])
+    box = np.vstack([q_all, q + total * scale, obs[env], c_o[None], goal[None]])
     ax.set_xlim(box[:, 0].min() - 0.45, box[:, 0].max() + 0.45)
     ax.set_ylim(box[:, 1].min() - 0.45, box[:, 1].max() + 0.45)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), fontsize=7.5, ncol=2)
@@ -226,7 +226,7 @@ def fig_3_4(ctx: Context) -> FigureResult:
     p1, p2 = iapf.candidate_targets(q, goal, q_o, par.rho_o)
     forces = iapf.robot_forces(q, goal, poly, obs, par)
 
-    fig, ax = new_figure(7.6, 6.4)
+    fig, ax = new_figure(10.2, 6.4)
     draw_object(ax, poly.vertices)
     env = [i for i, lab in enumerate(labels) if not lab.startswith("robot ")]
     draw_obstacles(ax, obs[env], [labels[i] for i in env], rho_o=par.rho_o)
@@ -269,7 +269,7 @@ def fig_3_4(ctx: Context) -> FigureResult:
     ax.annotate("$Q_o$", q_o + np.array([-0.28, -0.2]), fontsize=10)
     ax.plot(*c_o, "x", ms=10, mew=2, color="black", label="$c_o$")
     finish_axes(ax, "Fig. 3.4 - candidate temporary targets $P_1$, $P_2$ (Eq. 3.12-3.13)")
-    ax.legend(loc="lower right", fontsize=7.5)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
 
     checks = Checks()
     d = goal - q
