@@ -317,11 +317,21 @@ def _robot_number(value: Any, what: str) -> int:
     return int(value)
 
 
+def _as_list(value: Any, what: str) -> list[Any]:
+    """``list(value)`` for a sequence of things (not a string, mapping or array row)."""
+    if value is None or isinstance(value, str | bytes | Mapping):
+        raise InvalidInputError(f"{what} must be a sequence, got {value!r}")
+    try:
+        return list(value)
+    except TypeError as exc:
+        raise InvalidInputError(f"{what} must be a sequence, got {value!r}") from exc
+
+
 def _check_inputs(
     polygon: ConvexPolygon,
     positions: ArrayLike,
     failed: Sequence[int] | int,
-    obstacles: Sequence[Obstacle],
+    obstacles: Sequence[Obstacle] | None,
     robot_ids: Sequence[int] | None,
     iapf: IAPFParams,
 ) -> tuple[FloatArray, list[int], list[int], list[int], list[Obstacle]]:
@@ -329,14 +339,16 @@ def _check_inputs(
         raise InvalidInputError(f"polygon must be a ConvexPolygon, got {type(polygon).__name__}")
     q = as_points(positions, "positions", allow_empty=False)
     n = q.shape[0]
-    ids = list(range(1, n + 1)) if robot_ids is None else list(robot_ids)
+    ids = list(range(1, n + 1)) if robot_ids is None else _as_list(robot_ids, "robot_ids")
     ids = [_robot_number(r, "robot_ids entry") for r in ids]
     if len(ids) != n:
         raise InvalidInputError(f"robot_ids has {len(ids)} entries for {n} rows of positions")
     if len(set(ids)) != n:
         raise InvalidInputError(f"robot_ids has repeated numbers: {ids}")
-    fl = [failed] if isinstance(failed, int | np.integer) else list(failed)
-    fl = [_robot_number(k, "failed entry") for k in fl]
+    if isinstance(failed, int | np.integer) and not isinstance(failed, bool):
+        fl = [int(failed)]
+    else:
+        fl = [_robot_number(k, "failed entry") for k in _as_list(failed, "failed")]
     for k in fl:
         if k not in ids:
             raise InvalidInputError(f"failed robot {k} does not exist; robots are {ids}")
@@ -348,7 +360,7 @@ def _check_inputs(
             f"only {len(survivors)} healthy robot(s) {survivors} remain after the faults of "
             f"{fl}; at least 3 are needed to balance the object (Sec. 3.1, n - m >= 3)"
         )
-    obs = list(obstacles)
+    obs = [] if obstacles is None else _as_list(obstacles, "obstacles")
     for o in obs:
         if not isinstance(o, Obstacle):
             raise InvalidInputError(f"obstacles must be geometry.Obstacle, got {o!r}")
@@ -663,7 +675,7 @@ def reconfigure(
     polygon: ConvexPolygon,
     positions: ArrayLike,
     failed: Sequence[int] | int,
-    obstacles: Sequence[Obstacle] = (),
+    obstacles: Sequence[Obstacle] | None = (),
     *,
     formation: FormationParams | None = None,
     iapf: IAPFParams | None = None,
@@ -781,6 +793,10 @@ def reconfigure(
     else:
         from .formation import solve_formation  # the solver stack is imported lazily
 
+        if formation_kwargs is not None and not isinstance(formation_kwargs, Mapping):
+            raise InvalidInputError(
+                f"formation_kwargs must be a mapping, got {type(formation_kwargs).__name__}"
+            )
         kwargs = dict(formation_kwargs or {})
         for bad in ("faulty", "params", "initial"):
             if bad in kwargs:
@@ -830,7 +846,11 @@ def reconfigure(
     )
 
     # -- the queue, Sec. 3.6 ---------------------------------------------------------------
-    order = sorted(survivors) if queue is None else [_robot_number(r, "queue entry") for r in queue]
+    order = (
+        sorted(survivors)
+        if queue is None
+        else [_robot_number(r, "queue entry") for r in _as_list(queue, "queue")]
+    )
     if sorted(order) != sorted(survivors):
         raise InvalidInputError(
             f"queue {order} must be a permutation of the survivors {sorted(survivors)}"

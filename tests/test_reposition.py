@@ -285,3 +285,11 @@ def test_other_bad_input():
         reconfigure(SQUARE, START, [4], [Obstacle("D", [5.1, 3.0])], targets=SPOTS)
     with pytest.raises(InvalidInputError, match="positions"):
         reconfigure(SQUARE, START[:, :1], [4], targets=SPOTS)
+    with pytest.raises(InvalidInputError, match="failed must be a sequence"):
+        reconfigure(SQUARE, START, None, targets=SPOTS)  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="failed entry"):
+        reconfigure(SQUARE, START, [4.0], targets=SPOTS)  # type: ignore[list-item]
+    with pytest.raises(InvalidInputError, match=r"obstacles must be geometry\.Obstacle"):
+        reconfigure(SQUARE, START, [4], [(3.0, 3.0)], targets=SPOTS)  # type: ignore[list-item]
+    with pytest.raises(InvalidInputError, match="collide"):
+        reconfigure(SQUARE, START, [4], [Obstacle("robot 2", [3.0, 3.0])], targets=SPOTS)
