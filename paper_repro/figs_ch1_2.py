@@ -20,7 +20,7 @@ from matplotlib.path import Path as MplPath
 from .common import check_formation, formation_run, shoelace
 from .context import Context
 from .draw import COLORS, arrow, draw_object, draw_robots, finish_axes, new_figure
-from .registry import Checks, FigureResult, figure
+from .registry import Checks, FigureResult, figure, require
 
 #: The thesis's four stages (Sec. 1.2) and the package function that performs each.
 STAGES: tuple[tuple[str, str, str, str], ...] = (
@@ -437,36 +437,19 @@ def fig_2_3(ctx: Context) -> FigureResult:
 
 
 def _formation_figure(ctx: Context, key: str, n: int, k: int, letter: str) -> FigureResult:
+    plotting = require("mrs_convex.plotting", "formation_figure")
     run = formation_run(ctx, key)
     poly, res = run.polygon, run.formation
     q = np.asarray(res.positions, dtype=float)
-    c_o = poly.centroid
-    from mrs_convex.geometry import angular_order
-
-    fig, ax = new_figure(8.6, 6.0)
-    draw_object(ax, poly.vertices)
-    order = angular_order(q, c_o)
-    ax.add_patch(
-        Polygon(
-            q[order],
-            closed=True,
-            fill=False,
-            ls="--",
-            ec="tab:blue",
-            lw=1.0,
-            label="formation polygon",
-        )
+    fp = run.scenario.formation
+    fig = plotting.formation_figure(
+        poly,
+        q,
+        r=fp.r,
+        title=f"Fig. {key[4:].replace('_', '.')} - optimal formation of {n} robots, {k} vertices "
+        f"({letter})\nEq. 2.1 objective {res.objective:.3f}; d_r = {fp.d_r} m, w = {fp.w}, "
+        f"margin {fp.margin} m; {res.method}/{res.backend}",
     )
-    draw_robots(ax, q, range(1, n + 1), radius=run.scenario.formation.r)
-    ax.plot(*c_o, "x", ms=11, mew=2.2, color="tab:red", label="$c_o$ (object)")
-    c_r = q.mean(axis=0)
-    ax.plot(*c_r, "+", ms=15, mew=1.4, color="tab:blue", label="$c_r$ (formation)")
-    finish_axes(
-        ax,
-        f"Fig. {key[4:].replace('_', '.')} - optimal formation of {n} robots, {k} vertices "
-        f"({letter})\nobjective Eq. 2.1 = {res.objective:.3f}, {res.method}/{res.backend}",
-    )
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     checks = Checks()
     check_formation(checks, run, n, k)
     return FigureResult(
