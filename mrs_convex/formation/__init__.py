@@ -8,7 +8,8 @@ Methods and backends
 ``method="scp"`` (default)
     Sequential convex programming (:mod:`.scp`). ``backend`` picks the subproblem
     solver: ``"qpsolvers:<name>"`` (numpy matrices through qpsolvers; default
-    ``"qpsolvers:daqp"``, the fastest measured) or ``"cvxpy:<SOLVER>"`` (one DPP cvxpy
+    ``"qpsolvers:daqp"`` up to 40 robots and ``"qpsolvers:piqp"`` above, the fastest
+    measured) or ``"cvxpy:<SOLVER>"`` (one DPP cvxpy
     Problem re-solved; ``"cvxpy"`` alone means ``"cvxpy:CLARABEL"``). A bare solver name
     resolves to qpsolvers first, then cvxpy.
 ``method="slsqp"``
@@ -17,8 +18,8 @@ Methods and backends
 
 Starts
 ------
-``starts=None`` is the *quality* default, :func:`default_starts` (n): 10 starts up to
-20 robots, fewer for large teams (3 at n = 100) so that n = 100 solves in about a
+``starts=None`` is the *quality* default, :func:`default_starts` (n): 30 starts up to
+20 robots, fewer for large teams (2 at n = 100) so that n = 100 solves in about a
 second. ``starts=k`` runs exactly ``k`` starts. The start set is deterministic
 (:func:`~.problem.structured_starts`: scaled/rotated copies of the object's shape and of
 a circle about c_o, nested rings, then random formations from ``seed``); with
@@ -67,12 +68,14 @@ METHODS = ("scp", "slsqp")
 def default_starts(n_robots: int) -> int:
     """The quality default number of starts for ``n_robots`` robots.
 
-    10 starts for n <= 20 (measured: >= 0.999 of the 30-start SLSQP optimum on the
-    benchmark instances at n = 12), then ``ceil(200 / n)`` clamped to [3, 10].
+    30 starts for n <= 20 (measured at n = 12 on 20 benchmark instances: 10 starts reach
+    >= 0.999 of the 30-start SLSQP optimum on 85 %, 20 on 95 %, 30 on 100 %, at 4-7 % of
+    SLSQP's time), then ``ceil(200 / n)`` clamped to [2, 30] (2 at n = 100, so that
+    n = 100 solves in about a second).
     """
     if n_robots <= 20:
-        return 10
-    return int(min(10, max(3, math.ceil(200 / n_robots))))
+        return 30
+    return int(min(30, max(2, math.ceil(200 / n_robots))))
 
 
 def solve_formation(
@@ -104,7 +107,8 @@ def solve_formation(
         ``"scp"`` (sequential convex programming, default) or ``"slsqp"`` (the
         thesis's SQP, the baseline).
     backend
-        For ``"scp"``: ``"qpsolvers:<name>"`` (default ``"qpsolvers:daqp"``) or
+        For ``"scp"``: ``"qpsolvers:<name>"`` (default ``"qpsolvers:daqp"``, or
+        ``"qpsolvers:piqp"`` above 40 robots) or
         ``"cvxpy:<SOLVER>"`` (e.g. ``"cvxpy:CLARABEL"``). For ``"slsqp"``: ``None`` or
         ``"scipy:SLSQP"``.
     starts

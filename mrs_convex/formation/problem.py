@@ -90,38 +90,43 @@ def objective_gradient(
 
     The gradient is that of the smooth piece selected by the current angular order and
     the current signs of the cross products of Eq. 2.2 (the objective is piecewise
-    smooth; solvers must accept or reject steps on :func:`formation_objective`).
+    smooth; solvers must accept or reject steps on the true objective).
 
     Returns
     -------
     value, gradient
-        The objective (same as :func:`formation_objective`) and an (n, 2) array.
+        The objective (equal to :func:`formation_objective` up to round-off) and an
+        (n, 2) array.
     """
     q = np.asarray(positions, dtype=float)
     c = np.asarray(centroid, dtype=float)
+    return _value_and_gradient(q, c, float(w))
+
+
+def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, FloatArray]:
+    """Unchecked core of :func:`objective_gradient` (hot loop of the solvers)."""
     n = q.shape[0]
-    order = angular_order(q, c)
+    rel = q - c
+    order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")  # angular order
     nxt = np.roll(order, -1)
     a = q[order]
     b = q[nxt]
     u = b - a
-    v = c - a
-    length = np.maximum(np.linalg.norm(u, axis=1), 1e-12)
-    s = _cross(u, v)
-    sg = np.sign(s)
-    sg[sg == 0] = 1.0
-    dce = np.abs(s) / length
-    # ds/da = (b_y - c_y, c_x - b_x), ds/db = (c_y - a_y, a_x - c_x)  (Eq. 2.2 cross product)
+    length = np.maximum(np.sqrt(np.einsum("ij,ij->i", u, u)), 1e-12)
+    s = u[:, 0] * (c[1] - a[:, 1]) - u[:, 1] * (c[0] - a[:, 0])  # Eq. 2.2 cross product
+    sg = np.where(s < 0, -1.0, 1.0)
+    dce = np.abs(s) / length  # Eq. 2.3
+    inv = 1.0 / length
+    # ds/da = (b_y - c_y, c_x - b_x), ds/db = (c_y - a_y, a_x - c_x)
     ds_da = np.column_stack([b[:, 1] - c[1], c[0] - b[:, 0]])
     ds_db = np.column_stack([c[1] - a[:, 1], a[:, 0] - c[0]])
-    dl_db = u / length[:, None]
-    ga = sg[:, None] * ds_da / length[:, None] + (dce / length)[:, None] * dl_db
-    gb = sg[:, None] * ds_db / length[:, None] - (dce / length)[:, None] * dl_db
+    dl = (dce * inv * inv)[:, None] * u
+    coef = (sg * inv)[:, None]
     grad = np.zeros((n, 2))
-    np.add.at(grad, order, ga)
-    np.add.at(grad, nxt, gb)
-    grad += 2.0 * w * (q - c)
-    value = float(np.sum(dce) + w * np.sum((q - c) ** 2))
+    grad[order] += coef * ds_da + dl
+    grad[nxt] += coef * ds_db - dl
+    grad += 2.0 * w * rel  # d/dq of w * d_cq^2, Eq. 2.6
+    value = float(np.sum(dce) + w * np.einsum("ij,ij->", rel, rel))
     return value, grad
 
 

@@ -35,13 +35,15 @@ Two subproblem backends with the same mathematics:
 
 * ``"qpsolvers:<name>"`` -- numpy matrices through :func:`qpsolvers.solve_qp`
   (``daqp``, ``quadprog``, ``osqp``, ``clarabel``, ``proxqp``, ``piqp``, ``highs``,
-  ``scs``, ``ecos``; whichever are installed). ``qpsolvers:daqp`` is the default.
+  ``scs``, ``ecos``; whichever are installed). The default is ``qpsolvers:daqp`` up to
+  40 robots and ``qpsolvers:piqp`` above (measured, :func:`default_backend`).
 * ``"cvxpy:<SOLVER>"`` -- a cvxpy Problem built once with Parameters (DPP) and re-solved
   (``CLARABEL`` by default; ``OSQP``, ``SCS``, ``ECOS``, ``PIQP``, ``PROXQP``, ``DAQP``...).
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -53,13 +55,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import InvalidInputError, SolverError
-from .problem import FormationProblem, formation_objective, objective_gradient
+from .problem import FormationProblem, _value_and_gradient, formation_objective
 
 __all__ = [
     "CvxpySubproblem",
     "QpsolversSubproblem",
     "ScpRun",
     "available_backends",
+    "default_backend",
     "make_subproblem",
     "resolve_backend",
     "scp_from_start",
@@ -69,11 +72,17 @@ log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
-#: Default backend of ``method="scp"`` (measured fastest, see ``mrs-convex bench formation``).
+#: Default backend of ``method="scp"`` (measured fastest, see ``mrs-convex bench formation``):
+#: dense DAQP up to :data:`LARGE_N` robots, sparse PIQP above (DAQP's dense active set
+#: slows down with the 200 x ~1000 matrices of n = 100: 1.9 s vs 0.66 s a start).
 DEFAULT_SCP_BACKEND = "qpsolvers:daqp"
+DEFAULT_LARGE_BACKEND = "qpsolvers:piqp"
+LARGE_N = 40
 #: Iterates must satisfy every constraint to this tolerance (m) to be accepted.
 ITERATE_TOL = 1e-7
 _SQRT2 = math.sqrt(2.0)
+#: Box half-width in units of the proximal step ``max|grad| / rho``.
+_BOX_FACTOR = 2.0
 
 # qpsolvers backends that take dense matrices; the others get scipy.sparse CSC.
 _DENSE = {"daqp", "quadprog", "proxqp", "qpoases", "cvxopt", "qpalm", "hpipm", "qpswift"}
@@ -82,7 +91,7 @@ _QPSOLVERS_OPTS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 40000, "polish": True},
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
     "clarabel": {"tol_feas": 1e-10, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10},
-    "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
+    "piqp": {"eps_abs": 1e-9, "eps_rel": 1e-9},
     "proxqp": {"eps_abs": 1e-10},
     "ecos": {"feastol": 1e-10, "abstol": 1e-10, "reltol": 1e-10},
 }
@@ -119,13 +128,21 @@ def available_backends() -> dict[str, list[str]]:
     return out
 
 
-def resolve_backend(backend: str | None) -> tuple[str, str]:
+def default_backend(n_robots: int) -> str:
+    """The default SCP backend for ``n_robots`` (:data:`DEFAULT_SCP_BACKEND` or, above
+    :data:`LARGE_N` robots and when installed, :data:`DEFAULT_LARGE_BACKEND`)."""
+    if n_robots > LARGE_N and "piqp" in available_backends()["qpsolvers"]:
+        return DEFAULT_LARGE_BACKEND
+    return DEFAULT_SCP_BACKEND
+
+
+def resolve_backend(backend: str | None, n_robots: int = 0) -> tuple[str, str]:
     """Parse a backend name into ``(family, solver)``.
 
     Accepted forms: ``"qpsolvers:daqp"``, ``"cvxpy:CLARABEL"`` (``/`` works as the
     separator too), ``"cvxpy"`` (its default, CLARABEL), ``"qpsolvers"`` (daqp), or a
     bare solver name (qpsolvers first, then cvxpy). ``None`` gives
-    :data:`DEFAULT_SCP_BACKEND`.
+    :func:`default_backend` (``n_robots``).
 
     Raises
     ------
@@ -134,7 +151,7 @@ def resolve_backend(backend: str | None) -> tuple[str, str]:
         installed ones).
     """
     if backend is None:
-        backend = DEFAULT_SCP_BACKEND
+        backend = default_backend(n_robots)
     if not isinstance(backend, str) or not backend.strip():
         raise InvalidInputError(f"backend must be a string like 'qpsolvers:daqp', got {backend!r}")
     avail = available_backends()
@@ -173,9 +190,13 @@ def resolve_backend(backend: str | None) -> tuple[str, str]:
 
 
 # -- the linearised subproblem -----------------------------------------------------------
+@functools.lru_cache(maxsize=64)
 def _pair_index(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     ia, ib = np.triu_indices(n, 1)
-    return ia.astype(np.intp), ib.astype(np.intp)
+    ia, ib = ia.astype(np.intp), ib.astype(np.intp)
+    ia.setflags(write=False)
+    ib.setflags(write=False)
+    return ia, ib
 
 
 def _unit(diff: FloatArray, dist: FloatArray, seed_index: NDArray[np.intp]) -> FloatArray:
@@ -294,58 +315,43 @@ class QpsolversSubproblem:
     ) -> FloatArray | None:
         """One subproblem: returns the (n, 2) step, or ``None`` if the backend failed."""
         import qpsolvers
-        import scipy.sparse as sp
 
         t0 = time.perf_counter()
         n = self.problem.n
         nv = 2 * n
-        rows: list[FloatArray] = []
-        cols: list[FloatArray] = []
-        vals: list[FloatArray] = []
-        hs: list[FloatArray] = []
-        r0 = 0
         p = lin.pair_a.shape[0]
-        if p:
-            # -u.(d_a - d_b) <= h
-            ridx = np.arange(r0, r0 + p)
-            for col_off, comp in ((0, 0), (1, 1)):
-                rows += [ridx, ridx]
-                cols += [2 * lin.pair_a + col_off, 2 * lin.pair_b + col_off]
-                vals += [-lin.pair_u[:, comp], lin.pair_u[:, comp]]
-            hs.append(lin.pair_h - self.backoff)
-            r0 += p
-        for a, u, h in ((lin.flt_a, lin.flt_u, lin.flt_h), (lin.wall_a, lin.wall_n, lin.wall_h)):
-            m = a.shape[0]
-            if not m:
-                continue
-            ridx = np.arange(r0, r0 + m)
-            rows += [ridx, ridx]
-            cols += [2 * a, 2 * a + 1]
-            vals += [-u[:, 0], -u[:, 1]]
-            hs.append(h - self.backoff)
-            r0 += m
-        if r0:
-            g_mat = sp.csc_matrix(
-                (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                shape=(r0, nv),
-            )
-            h_vec = np.concatenate(hs)
-        else:
-            g_mat, h_vec = None, None
+        r_f = lin.flt_a.shape[0]
+        r_w = lin.wall_a.shape[0]
+        nrow = p + r_f + r_w
+        # rows of "G d <= h": -u.(d_a - d_b) <= D - d_r (Eq. 2.10), -u.d_a <= D - d_r
+        # (Eq. 3.1), -n_j.d_a <= slack (Eq. 2.8)
+        ridx = np.arange(nrow)
+        a_idx = np.concatenate([lin.pair_a, lin.flt_a, lin.wall_a])
+        u_all = np.vstack([lin.pair_u, lin.flt_u, lin.wall_n])
+        rows = np.concatenate([ridx, ridx, ridx[:p], ridx[:p]])
+        cols = np.concatenate([2 * a_idx, 2 * a_idx + 1, 2 * lin.pair_b, 2 * lin.pair_b + 1])
+        vals = np.concatenate([-u_all[:, 0], -u_all[:, 1], lin.pair_u[:, 0], lin.pair_u[:, 1]])
+        h_vec = np.concatenate([lin.pair_h, lin.flt_h, lin.wall_h]) - self.backoff
         a_mat = np.zeros((2, nv))
         a_mat[0, 0::2] = 1.0
         a_mat[1, 1::2] = 1.0
-        p_mat = sp.identity(nv, format="csc") * rho
         q_vec = -grad.reshape(-1)
         lb = ub = None
         if delta is not None:
             lb = np.full(nv, -delta)
             ub = np.full(nv, delta)
         if self.solver in _DENSE:
-            p_mat = p_mat.toarray()
-            g_mat = None if g_mat is None else g_mat.toarray()
+            g_mat = np.zeros((nrow, nv))
+            np.add.at(g_mat, (rows, cols), vals)
+            p_mat = np.eye(nv) * rho
         else:
+            import scipy.sparse as sp
+
+            g_mat = sp.csc_matrix((vals, (rows, cols)), shape=(nrow, nv))
+            p_mat = sp.identity(nv, format="csc") * rho
             a_mat = sp.csc_matrix(a_mat)
+        if nrow == 0:
+            g_mat, h_vec = None, None
         t1 = time.perf_counter()
         self.times.build += t1 - t0
         try:
@@ -508,7 +514,7 @@ def make_subproblem(
     problem: FormationProblem, backend: str | None
 ) -> QpsolversSubproblem | CvxpySubproblem:
     """Build the subproblem backend named by ``backend`` (see :func:`resolve_backend`)."""
-    family, solver = resolve_backend(backend)
+    family, solver = resolve_backend(backend, problem.n)
     if family == "qpsolvers":
         return QpsolversSubproblem(problem, solver)
     try:
@@ -549,6 +555,29 @@ class ScpRun:
 
 def _violation(problem: FormationProblem, q: FloatArray) -> float:
     return problem.max_violation(q)
+
+
+def _step_violation(
+    problem: FormationProblem, q: FloatArray, step: FloatArray, lin: Linearization, delta: float
+) -> float:
+    """Largest true violation at ``q = q_k + step``, checking only what the step can break.
+
+    Pairs pruned from ``lin`` are provably clear when the step respects the box; if it
+    does not (solver tolerance), the full residual is computed instead.
+    """
+    if float(np.max(np.abs(step))) > delta * (1 + 1e-6) + 1e-12:
+        return problem.max_violation(q)
+    d_r = problem.params.d_r
+    worst = float(np.linalg.norm(q.mean(axis=0) - problem.centroid))  # Eq. 2.11
+    slack = q @ problem.normals.T - problem.offsets  # Eq. 2.8
+    worst = max(worst, -float(np.min(slack)))
+    if lin.pair_a.shape[0]:
+        dv = q[lin.pair_a] - q[lin.pair_b]
+        worst = max(worst, d_r - float(np.sqrt(np.min(np.einsum("ij,ij->i", dv, dv)))))
+    if problem.faulty.shape[0]:
+        df = q[:, None, :] - problem.faulty[None, :, :]
+        worst = max(worst, d_r - float(np.sqrt(np.min(np.einsum("ijk,ijk->ij", df, df)))))
+    return max(worst, 0.0)
 
 
 def _polish_centroid(problem: FormationProblem, q: FloatArray) -> FloatArray:
@@ -622,53 +651,51 @@ def scp_from_start(
     if q is None:
         return ScpRun(None, math.nan, calls, f"restoration_failed: {sub.last_error}", False)
     scale = problem.polygon.diameter
-    delta_max = 0.25 * scale
-    delta = min(0.5 * problem.params.d_r, delta_max)
     w = problem.params.w
     c = problem.centroid
-    f = formation_objective(q, c, w)
+    f, grad = _value_and_gradient(q, c, w)
     status = "max_iter"
-    rejects = 0
+    rho: float | None = None
+    fails = 0
     while calls < max_iter:
-        _, grad = objective_gradient(q, c, w)
         gmax = float(np.max(np.abs(grad)))
         if gmax < 1e-14:
             status = "optimal"
             break
-        rho = gmax / delta
+        if rho is None:
+            rho = gmax / (0.5 * problem.params.d_r)  # first step: at most d_r / 2
+        # Box trust region (never tighter than the proximal step's natural size), which
+        # also bounds how far a robot moves -> pruning radius sqrt(2) * delta.
+        delta = min(_BOX_FACTOR * gmax / rho, 0.25 * scale)
         lin = linearize(problem, q, _SQRT2 * delta)
         step = sub.solve(lin, grad, rho, delta)
         calls += 1
         if step is None:
-            delta *= 0.25
-            rejects += 1
-            if delta < ftol * scale or rejects > 20:
-                status = "optimal" if rejects <= 20 else f"backend_failed: {sub.last_error}"
+            fails += 1
+            rho *= 4.0
+            if fails > 12:
+                status = f"backend_failed: {sub.last_error}"
                 break
             continue
-        pred = float(np.sum(grad * step))
+        pred = float(np.sum(grad * step))  # linear-model gain of the step
+        if pred <= ftol * (1.0 + abs(f)):
+            status = "optimal"  # gradient mapping ~ 0: KKT point of the linearisation
+            break
         q_new = _polish_centroid(problem, q + step)
-        f_new = formation_objective(q_new, c, w)
-        ok = _violation(problem, q_new) <= ITERATE_TOL
+        f_new, g_new = _value_and_gradient(q_new, c, w)
         gain = f_new - f
-        if ok and gain > 0:
-            q, rejects = q_new, 0
-            big_step = float(np.max(np.abs(step))) >= 0.9 * delta
-            if pred > 0 and gain >= 0.5 * pred and big_step:
-                delta = min(2.0 * delta, delta_max)
-            elif pred > 0 and gain < 0.1 * pred:
-                delta *= 0.5
-            f = f_new
-            if pred <= ftol * (1.0 + abs(f)):
-                status = "optimal"
-                break
+        if gain > 0 and _step_violation(problem, q_new, step, lin, delta) <= ITERATE_TOL:
+            q, f, grad, fails = q_new, f_new, g_new, 0
+            ratio = gain / pred
+            if ratio > 0.75:
+                rho *= 0.5
+            elif ratio < 0.25:
+                rho *= 2.0
         else:
-            if ok and pred <= ftol * (1.0 + abs(f)):
-                status = "optimal"
-                break
-            delta *= 0.3
-            rejects += 1
+            rho *= 4.0
+            fails += 1
         if delta < ftol * scale:
             status = "optimal"
             break
+    f = formation_objective(q, c, w)
     return ScpRun(q, f, calls, status, True)

@@ -1,0 +1,212 @@
+"""Benchmark driver: ``mrs-convex bench formation|safety|all``.
+
+:func:`run` collects rows from the benchmarks of each kind and returns a report
+``{"kind", "sizes", "instances", "quick", "seed", "rows", "notes", "environment"}``;
+:func:`format_table` renders it as a text table and :func:`plot_report` as a log-log
+plot of median time against robot count (one line per method).
+
+Benchmarks:
+
+* ``formation`` -- :func:`mrs_convex.bench.formation.bench_formation`;
+* ``safety`` -- ``mrs_convex.bench.safety.bench_safety(sizes, instances, quick)``, if that
+  module exists (it is optional: when it is missing, the report says so in ``notes``).
+
+Rows are dicts with at least ``kind``, ``method``, ``backend``, ``n``, ``time`` (a dict
+with ``median``, ``min``, ``max``, ``iqr``), ``ratio`` (same form), ``feasible_rate``
+(or ``verified_rate``), ``failures`` and optionally ``skipped``. Unknown keys are kept in
+the JSON and ignored by the table.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import platform
+from collections.abc import Sequence
+from typing import Any
+
+from ..exceptions import InvalidInputError
+
+__all__ = ["KINDS", "format_table", "plot_report", "run"]
+
+log = logging.getLogger(__name__)
+
+KINDS = ("formation", "safety", "all")
+
+_KNOWN_CVXPY_QP = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP")
+_KNOWN_QPSOLVERS = (
+    "daqp", "quadprog", "osqp", "clarabel", "proxqp", "piqp", "highs", "scs", "ecos",
+)  # fmt: skip
+
+
+def _missing_solver_notes() -> list[str]:
+    from ..formation.scp import available_backends
+
+    avail = available_backends()
+    notes = []
+    for s in _KNOWN_CVXPY_QP:
+        if s not in avail["cvxpy"]:
+            notes.append(f"cvxpy:{s} not installed: skipped")
+    for s in _KNOWN_QPSOLVERS:
+        if s not in avail["qpsolvers"]:
+            notes.append(f"qpsolvers:{s} not installed: skipped")
+    return notes
+
+
+def _environment() -> dict[str, Any]:
+    env: dict[str, Any] = {"python": platform.python_version(), "machine": platform.machine()}
+    for mod in ("numpy", "scipy", "cvxpy", "qpsolvers"):
+        try:
+            env[mod] = importlib.import_module(mod).__version__
+        except (ImportError, AttributeError):
+            env[mod] = None
+    return env
+
+
+def run(
+    kind: str = "formation",
+    *,
+    sizes: Sequence[int] | None = None,
+    instances: int | None = None,
+    quick: bool = False,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Run the benchmark(s) of ``kind`` and return the report (JSON-able).
+
+    Parameters
+    ----------
+    kind
+        ``"formation"``, ``"safety"`` or ``"all"``.
+    sizes
+        Robot counts; ``None`` = each benchmark's default.
+    instances
+        Seeded random instances per size; ``None`` = each benchmark's default.
+    quick
+        Small, fast run (the formation part finishes in well under a minute).
+    seed
+        Seed of the formation instances.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown ``kind``, or non-positive sizes / instances.
+    """
+    if kind not in KINDS:
+        raise InvalidInputError(f"bench kind must be one of {KINDS}, got {kind!r}")
+    if sizes is not None and (not sizes or any(int(s) < 1 for s in sizes)):
+        raise InvalidInputError(f"sizes must be positive robot counts, got {sizes!r}")
+    if instances is not None and int(instances) < 1:
+        raise InvalidInputError(f"instances must be positive, got {instances!r}")
+    rows: list[dict[str, Any]] = []
+    notes: list[str] = []
+    if kind in ("formation", "all"):
+        from .formation import bench_formation
+
+        notes += _missing_solver_notes()
+        rows += bench_formation(
+            list(sizes) if sizes else None,
+            instances,
+            quick,
+            seed=seed,
+            progress=lambda msg: log.info("bench formation: %s", msg),
+        )
+    if kind in ("safety", "all"):
+        try:
+            safety = importlib.import_module(".safety", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.safety":
+                raise
+            notes.append("safety benchmark not available (mrs_convex.bench.safety missing)")
+        else:
+            for row in safety.bench_safety(list(sizes) if sizes else None, instances, quick):
+                rows.append({"kind": "safety", **row})
+    for row in rows:
+        if row.get("skipped"):
+            notes.append(f"{row.get('kind')} {row['method']} n={row['n']}: {row['skipped']}")
+    return {
+        "kind": kind,
+        "sizes": list(sizes) if sizes else None,
+        "instances": instances,
+        "quick": bool(quick),
+        "seed": seed,
+        "rows": rows,
+        "notes": notes,
+        "environment": _environment(),
+    }
+
+
+def _fmt(x: Any, spec: str = ".3g") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return format(x, spec)
+    return str(x)
+
+
+def _ms(x: Any) -> str:
+    return "-" if x is None else f"{1e3 * float(x):.2f}"
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """Text table of a report: one line per (kind, method, n)."""
+    head = (
+        f"{'kind':9} {'method':30} {'n':>4} {'med ms':>9} {'min':>8} {'max':>9} "
+        f"{'build':>8} {'solve':>8} {'ovh':>8} {'iter':>5} {'ratio':>7} {'min r':>7} "
+        f"{'>=.999':>6} {'feas':>5} {'fail':>4}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in report["rows"]:
+        t = r.get("time") or {}
+        ratio = r.get("ratio") or {}
+        feas = r.get("feasible_rate", r.get("verified_rate"))
+        if r.get("skipped"):
+            lines.append(f"{r.get('kind', ''):9} {r['method'][:30]:30} {r['n']:>4}  skipped")
+            continue
+        lines.append(
+            f"{r.get('kind', ''):9} {r['method'][:30]:30} {r['n']:>4} {_ms(t.get('median')):>9} "
+            f"{_ms(t.get('min')):>8} {_ms(t.get('max')):>9} {_ms(r.get('build')):>8} "
+            f"{_ms(r.get('solve')):>8} {_ms(r.get('overhead')):>8} "
+            f"{_fmt(r.get('iterations'), '.0f'):>5} {_fmt(ratio.get('median'), '.5f'):>7} "
+            f"{_fmt(ratio.get('min'), '.4f'):>7} {_fmt(r.get('ratio_ge_0999'), '.2f'):>6} "
+            f"{_fmt(feas, '.2f'):>5} {len(r.get('failures') or []):>4}"
+        )
+    for r in report["rows"]:
+        for reason in (r.get("failures") or [])[:3]:
+            lines.append(f"  failure {r['method']} n={r['n']}: {reason}")
+    for note in report.get("notes", []):
+        lines.append(f"  note: {note}")
+    return "\n".join(lines)
+
+
+def plot_report(report: dict[str, Any]) -> Any:
+    """Log-log plot of median wall time against robot count, one line per method.
+
+    Returns the matplotlib Figure (Agg backend; matplotlib is imported here).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series: dict[tuple[str, str], list[tuple[int, float]]] = {}
+    for r in report["rows"]:
+        med = (r.get("time") or {}).get("median")
+        if med is None or r.get("skipped"):
+            continue
+        series.setdefault((r.get("kind", ""), r["method"]), []).append((int(r["n"]), float(med)))
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    for (kind, method), pts in sorted(series.items()):
+        pts.sort()
+        xs, ys = zip(*pts, strict=True)
+        style = "-o" if "quality" in method or "x30" in method else "--."
+        ax.plot(xs, ys, style, label=f"{kind}: {method}", lw=1.2, ms=4)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("robots n")
+    ax.set_ylabel("median wall time per solve (s)")
+    ax.set_title(f"mrs-convex bench {report['kind']}")
+    ax.grid(True, which="both", alpha=0.3)
+    if series:
+        ax.legend(fontsize=6, loc="upper left", ncol=2)
+    fig.tight_layout()
+    return fig
