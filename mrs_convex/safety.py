@@ -456,6 +456,13 @@ def _points(value: ArrayLike, name: str, *, allow_empty: bool = True) -> FloatAr
     return as_points(value, name, allow_empty=allow_empty)
 
 
+def _inf_norm(x: FloatArray) -> float:
+    """max |x_i| (plain floats for a 2-vector)."""
+    if x.shape[0] == 2:
+        return max(abs(float(x[0])), abs(float(x[1])))
+    return float(np.abs(x).max())
+
+
 @dataclass
 class _Rows:
     """Barrier rows ``A u >= b`` of one step, with what each row is (for reasons)."""
@@ -817,7 +824,11 @@ class SafetyFilter:
         """Largest violation of the rows and the box (inf for a missing/non-finite x)."""
         if x is None or x.shape != lb.shape:
             return math.inf
-        viol = max(float((lb - x).max()), float((x - ub).max()))
+        if x.shape[0] == 2:  # two plain floats are cheaper than two reductions
+            x0, x1 = float(x[0]), float(x[1])
+            viol = max(lb[0] - x0, lb[1] - x1, x0 - ub[0], x1 - ub[1])
+        else:
+            viol = max(float((lb - x).max()), float((x - ub).max()))
         if A.shape[0]:
             viol = max(viol, float((b - A @ x).max()))
         return viol if viol == viol else math.inf  # NaN anywhere -> rejected
@@ -871,8 +882,8 @@ class SafetyFilter:
         # fast path: the IAPF command already satisfies every row and the box
         if (
             self.fast_path
+            and _inf_norm(u_nom) <= vm
             and (A.shape[0] == 0 or bool((A @ u_nom >= b).all()))
-            and bool((np.abs(u_nom) <= vm).all())
         ):
             return SafetyResult(
                 u_nom.reshape(shape).copy(),
