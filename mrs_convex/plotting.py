@@ -1146,17 +1146,20 @@ def animate_run(
     figsize: tuple[float, float] = (10.0, 5.6),
     marker: float = 11.0,
 ) -> Path:
-    """Write a GIF of the run (matplotlib + the pillow writer), atomically.
+    """Write a GIF of the run, atomically (matplotlib renders, pillow writes the GIF).
 
     Frames are sampled uniformly in *simulation step* over the stages (so slow
-    repositioning and fast transport both get frames), at most ``max_frames``.
-    Shows the object, obstacles with ranges, failed robots, healthy robots numbered
-    (``marker``-point discs), the centroid's trail, the active temporary target and a
-    caption with the time and stage.
+    repositioning and fast transport both get frames), at most ``max_frames``. Each
+    frame shows the object, the obstacles with their ranges, the failed robots (from
+    their fault on), the healthy robots numbered (``marker``-point discs), the trail of
+    c_o, the active temporary target and a caption with the mission time and stage.
+    The static background is rendered once and the moving artists are blitted on it.
     """
-    from matplotlib.animation import PillowWriter
     from matplotlib.patches import Circle, Polygon
+    from PIL import Image
 
+    if fps <= 0:
+        raise ValueError(f"fps must be positive, got {fps}")
     result = getattr(run, "result", run)
     sc = getattr(run, "scenario", None)
     r = sc.formation.r if sc is not None else 0.1
@@ -1171,32 +1174,41 @@ def animate_run(
         raise ValueError("nothing to animate: the run has no simulated steps")
     n_frames = min(max_frames, len(timeline))
     picks = np.unique(np.linspace(0, len(timeline) - 1, n_frames).round().astype(int))
+    states = [_frame_state(timeline[i][1], timeline[i][2], r) for i in picks]
 
-    # Static background: everything the robots avoid, the waypoints and full paths faint.
+    # Static background: obstacles, waypoints, grid and axes, rendered once.
     fig, ax = new_figure(figsize=figsize)
+    fig.set_dpi(dpi)
     draw_obstacles(ax, env, rho_o=rho)
     waypoints = getattr(result, "waypoints", None) or (sc.waypoints if sc else ())
     draw_waypoints(ax, waypoints, fontsize=12)
-    all_pts = []
-    for _, res, key in timeline[:: max(1, len(timeline) // 400)]:
-        all_pts.append(_frame_state(res, key, r)[0].vertices)
-    for o in fail_obs:
-        all_pts.append(o.position[None, :])
-    ax.update_datalim(np.vstack(all_pts))
+    pts = [st[0].vertices for st in states] + [o.position[None, :] for o in fail_obs]
+    ax.update_datalim(np.vstack(pts))
     _finish_map(ax, None, legend=False, pad=0.05, fit_width=figsize[0])
+
+    # Moving artists (animated: drawn only by blitting).
     poly_patch = Polygon(
-        np.zeros((3, 2)),
+        states[0][0].vertices,
         closed=True,
         facecolor=OBJECT_FACE,
         edgecolor=OBJECT_EDGE,
         lw=1.8,
-        alpha=0.85,
+        alpha=0.55,  # blitted on top of the background: keep what lies below visible
         zorder=1.5,
+        animated=True,
     )
     ax.add_patch(poly_patch)
-    (trail,) = ax.plot([], [], color=C_O_COLOR, lw=1.4, zorder=3)
+    (trail,) = ax.plot([], [], color=C_O_COLOR, lw=1.4, zorder=3, animated=True)
     (temp_mark,) = ax.plot(
-        [], [], marker="*", ms=14, color=TEMP_COLOR, mec="#8a5a00", ls="none", zorder=8
+        [],
+        [],
+        marker="*",
+        ms=14,
+        color=TEMP_COLOR,
+        mec="#8a5a00",
+        ls="none",
+        zorder=8,
+        animated=True,
     )
     caption = ax.text(
         0.01,
@@ -1208,103 +1220,129 @@ def animate_run(
         fontsize=10,
         bbox={"fc": "white", "ec": "0.7", "alpha": 0.9},
         zorder=10,
+        animated=True,
     )
-    dynamic: list[Any] = []
-    trail_pts: list[FloatArray] = []
+    failed_marks = []
+    for o in fail_obs:
+        ring = Circle(
+            o.position,
+            rho,
+            fill=False,
+            ls=(0, (3, 3)),
+            lw=0.6,
+            edgecolor="0.4",
+            zorder=2,
+            animated=True,
+        )
+        ax.add_patch(ring)
+        disc = ax.scatter(
+            [o.position[0]],
+            [o.position[1]],
+            s=marker**2,
+            c="black",
+            edgecolors="white",
+            linewidths=0.6,
+            zorder=5,
+            animated=True,
+        )
+        num = ax.text(
+            *o.position,
+            str(o.failed_robot),
+            ha="center",
+            va="center",
+            fontsize=0.55 * marker,
+            color="white",
+            fontweight="bold",
+            zorder=5.1,
+            animated=True,
+        )
+        failed_marks.append((int(o.failed_robot), (ring, disc, num)))
+    n_max = max(len(st[1]) for st in states)
+    robots_sc = ax.scatter(
+        np.zeros(n_max),
+        np.zeros(n_max),
+        s=marker**2,
+        c=["w"] * n_max,
+        edgecolors="white",
+        linewidths=0.6,
+        zorder=6,
+        animated=True,
+    )
+    numbers = [
+        ax.text(
+            0,
+            0,
+            "",
+            ha="center",
+            va="center",
+            fontsize=0.55 * marker,
+            color="white",
+            fontweight="bold",
+            zorder=6.1,
+            animated=True,
+        )
+        for _ in range(n_max)
+    ]
     fault_times = {int(e.robot): e.t for e in getattr(result, "events", []) if e.kind == "fault"}
+    canvas = fig.canvas
+    canvas.draw()
+    fig.set_layout_engine("none")  # the layout is fixed now: no re-layout per frame
+    background = canvas.copy_from_bbox(fig.bbox)
+
+    frames: list[Any] = []
+    palette: Any = None
+    trail_pts: list[FloatArray] = []
+    last = -1
+    for idx, (poly, ids, q, temp, text) in zip(picks, states, strict=True):
+        for j in range(last + 1, idx + 1):
+            _, res_j, key_j = timeline[j]
+            if key_j[0] == "transport":
+                trail_pts.append(np.asarray(res_j.centroid[key_j[1]], dtype=float))
+        last = idx
+        t = timeline[idx][0]
+        canvas.restore_region(background)
+        poly_patch.set_xy(poly.vertices)
+        ax.draw_artist(poly_patch)
+        if trail_pts:
+            tp = np.array(trail_pts)
+            trail.set_data(tp[:, 0], tp[:, 1])
+            ax.draw_artist(trail)
+        for k, arts in failed_marks:
+            if not fault_times or fault_times.get(k, math.inf) <= t + 1e-9:
+                for a in arts:
+                    ax.draw_artist(a)
+        qa = np.asarray(q, dtype=float).reshape(-1, 2)
+        robots_sc.set_offsets(qa)
+        robots_sc.set_facecolor([_robot_color(k) for k in ids])
+        ax.draw_artist(robots_sc)
+        for num, k, p in zip(numbers, ids, qa, strict=False):
+            num.set_position((p[0], p[1]))
+            num.set_text(str(k))
+            ax.draw_artist(num)
+        if temp is not None:
+            temp_mark.set_data([temp[0]], [temp[1]])
+            ax.draw_artist(temp_mark)
+        caption.set_text(f"t = {t:6.2f} s   {text}")
+        ax.draw_artist(caption)
+        w, h = canvas.get_width_height()
+        img = Image.frombuffer("RGBA", (w, h), bytes(canvas.buffer_rgba()), "raw", "RGBA", 0, 1)
+        rgb = img.convert("RGB")
+        if palette is None:  # one palette for all frames: fast and flicker-free
+            palette = rgb.quantize(colors=160, method=Image.Quantize.MEDIANCUT)
+        frames.append(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
+
     dest = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".gif", dir=dest.parent)
     os.close(fd)
     try:
-        writer = PillowWriter(fps=fps)
-        with writer.saving(fig, tmp, dpi):
-            last_pick = -1
-            for idx in picks:
-                for j in range(last_pick + 1, idx + 1):
-                    _, res_j, key_j = timeline[j]
-                    if key_j[0] == "transport":
-                        trail_pts.append(np.asarray(res_j.centroid[key_j[1]], dtype=float))
-                last_pick = idx
-                t, res, key = timeline[idx]
-                poly, ids, q, temp, text = _frame_state(res, key, r)
-                poly_patch.set_xy(poly.vertices)
-                for art in dynamic:
-                    art.remove()
-                dynamic.clear()
-                gone = [
-                    o
-                    for o in fail_obs
-                    if not fault_times or fault_times.get(int(o.failed_robot), -1.0) <= t + 1e-9
-                ]
-                if gone:
-                    fq = np.array([o.position for o in gone])
-                    dynamic.append(
-                        ax.scatter(
-                            fq[:, 0],
-                            fq[:, 1],
-                            s=marker**2,
-                            c="black",
-                            edgecolors="white",
-                            linewidths=0.6,
-                            zorder=5,
-                        )
-                    )
-                    for o in gone:
-                        c2 = Circle(
-                            o.position,
-                            rho,
-                            fill=False,
-                            ls=(0, (3, 3)),
-                            lw=0.6,
-                            edgecolor="0.4",
-                            zorder=2,
-                        )
-                        ax.add_patch(c2)
-                        dynamic.append(c2)
-                        dynamic.append(
-                            ax.text(
-                                *o.position,
-                                str(o.failed_robot),
-                                ha="center",
-                                va="center",
-                                fontsize=0.55 * marker,
-                                color="white",
-                                fontweight="bold",
-                                zorder=5.1,
-                            )
-                        )
-                qa = np.asarray(q, dtype=float).reshape(-1, 2)
-                dynamic.append(
-                    ax.scatter(
-                        qa[:, 0],
-                        qa[:, 1],
-                        s=marker**2,
-                        c=[_robot_color(k) for k in ids],
-                        edgecolors="white",
-                        linewidths=0.6,
-                        zorder=6,
-                    )
-                )
-                for k, p in zip(ids, qa, strict=True):
-                    dynamic.append(
-                        ax.text(
-                            p[0],
-                            p[1],
-                            str(k),
-                            ha="center",
-                            va="center",
-                            fontsize=0.55 * marker,
-                            color="white",
-                            fontweight="bold",
-                            zorder=6.1,
-                        )
-                    )
-                if trail_pts:
-                    tp = np.array(trail_pts)
-                    trail.set_data(tp[:, 0], tp[:, 1])
-                temp_mark.set_data(([temp[0]], [temp[1]]) if temp is not None else ([], []))
-                caption.set_text(f"t = {t:6.2f} s   {text}")
-                writer.grab_frame()
+        frames[0].save(
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=frames[1:],
+            duration=max(round(1000 / fps), 20),
+            loop=0,
+        )
         os.chmod(tmp, 0o644)
         os.replace(tmp, dest)
     except BaseException:
