@@ -405,6 +405,7 @@ def _add_simulate(sub: Any) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--fps", type=int, default=12, help="frames per second of the GIF")
+    p.add_argument("--frames", type=int, default=160, help="most frames in the GIF")
     p.set_defaults(func=cmd_simulate)
 
 
@@ -458,8 +459,9 @@ def _summary(run: Any, wall: float, written: Sequence[Path]) -> str:
         t_end = float(res.t[-1])
     sim = f", {t_end:.3f} s simulated" if t_end is not None else ""
     safety = "on" if sc.safety.enabled else "off"
-    lines.append(f"scenario {sc.name!r} (kind {sc.kind}): {status}{sim}, wall {wall:.1f} s, "
-                 f"safety {safety}")  # fmt: skip
+    lines.append(
+        f"scenario {sc.name!r} (kind {sc.kind}): {status}{sim}, wall {wall:.1f} s, safety {safety}"
+    )
     if run.failure:
         lines.append(f"  failure: {run.failure}")
     if sc.kind == "mission":
@@ -518,6 +520,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .scenario import load_scenario, run_scenario
 
     scenario = load_scenario(args.scenario)  # ScenarioError -> exit 2, nothing written
+    if args.animate and (args.fps <= 0 or args.frames < 2):
+        raise CliError(f"--fps must be > 0 and --frames >= 2, got {args.fps} and {args.frames}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CliError(f"--out {out} exists and is not a directory")
@@ -528,8 +532,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not args.no_progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=_expected_stages(scenario), file=sys.stderr, unit="stage",
-                   desc=scenario.name, leave=False)  # fmt: skip
+        bar = tqdm(
+            total=_expected_stages(scenario),
+            file=sys.stderr,
+            unit="stage",
+            desc=scenario.name,
+            leave=False,
+        )
 
     calls = [0]
 
@@ -557,9 +566,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for stem, fig in figures.items():
         written.append(plotting.save_figure(fig, out / f"{stem}.png", dpi=150))
     if args.animate:
-        if args.fps <= 0:
-            raise CliError(f"--fps must be positive, got {args.fps}")
-        written.append(plotting.animate_run(run, out / "animation.gif", fps=args.fps))
+        written.append(
+            plotting.animate_run(
+                run, out / "animation.gif", fps=args.fps, max_frames=args.frames
+            )
+        )
     wall = time.perf_counter() - wall0
     text = _summary(run, wall, written)
     write_atomic(out / "summary.txt", text + "\n")
