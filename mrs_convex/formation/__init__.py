@@ -216,6 +216,10 @@ def solve_formation(
             f"d_r = {problem.params.d_r} m (object {problem.size_text}; "
             f"{len(problem.faulty)} faulty robot(s)); start outcomes: {reasons}"
         )
+        if method == "scp" and sub.times.errors and sub.times.errors == sub.times.calls:
+            raise SolverError(
+                f"every call to the backend raised ({sub.last_error}); {msg}", backend=backend_name
+            ) from sub.last_exception
         if backend_failed and all("backend_failed" in s["status"] for s in summary):
             raise SolverError(msg, backend=backend_name)
         raise InfeasibleError(msg)

@@ -287,6 +287,7 @@ class StepTimes:
     build: float = 0.0
     solve: float = 0.0
     calls: int = 0
+    errors: int = 0  # calls in which the backend raised
 
 
 class QpsolversSubproblem:
@@ -309,6 +310,7 @@ class QpsolversSubproblem:
         self.times = StepTimes()
         self.backoff = _BACKOFF.get(solver, 1e-10)
         self.last_error: str | None = None
+        self.last_exception: BaseException | None = None
 
     def solve(
         self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
@@ -371,6 +373,8 @@ class QpsolversSubproblem:
                 )
         except Exception as exc:  # backend errors vary by solver; reported via last_error
             self.last_error = f"{type(exc).__name__}: {exc}"
+            self.last_exception = exc
+            self.times.errors += 1
             x = None
         finally:
             self.times.solve += time.perf_counter() - t1
@@ -409,6 +413,7 @@ class CvxpySubproblem:
         self.name = f"cvxpy:{solver}"
         self.times = StepTimes()
         self.last_error: str | None = None
+        self.last_exception: BaseException | None = None
         n = problem.n
         m = problem.faulty.shape[0]
         k = problem.normals.shape[0]
@@ -487,6 +492,8 @@ class CvxpySubproblem:
                 self.prob.solve(solver=self.solver, warm_start=self.solver != "OSQP", **opts)
         except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
             self.last_error = f"{type(exc).__name__}: {exc}"
+            self.last_exception = exc
+            self.times.errors += 1
             return None
         finally:
             wall_t = time.perf_counter() - t0

@@ -1,0 +1,169 @@
+"""The formation problem (Eq. 2.1-2.12, 3.1-3.2): objective, residual check, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mrs_convex.exceptions import InfeasibleError, InvalidInputError, SolverError
+from mrs_convex.formation import (
+    FormationProblem,
+    constraint_residuals,
+    formation_objective,
+    packing_bound,
+    solve_formation,
+)
+from mrs_convex.formation.problem import objective_gradient, structured_starts
+from mrs_convex.formation.scp import resolve_backend
+from mrs_convex.geometry import ConvexPolygon
+from mrs_convex.params import FormationParams
+
+SQUARE = ConvexPolygon([[0, 0], [4, 0], [4, 4], [0, 4]])
+
+
+def test_objective_square_by_hand() -> None:
+    # 4 robots at (1,1),(3,1),(3,3),(1,3) about c_o = (2,2): each edge is 1 from c_o,
+    # each robot sqrt(2) from c_o -> 4 * 1 + 0.5 * 4 * 2 = 8 (Eq. 2.1, 2.3, 2.6).
+    q = np.array([[1, 1], [3, 1], [3, 3], [1, 3]], float)
+    assert formation_objective(q, [2, 2], 0.5) == pytest.approx(8.0)
+    # the order of the rows must not matter: the edges follow the angular order
+    assert formation_objective(q[[2, 0, 3, 1]], [2, 2], 0.5) == pytest.approx(8.0)
+
+
+def test_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(9, 2))
+    c = np.array([0.2, -0.1])
+    val, grad = objective_gradient(q, c, 0.7)
+    assert val == pytest.approx(formation_objective(q, c, 0.7))
+    num = np.zeros_like(q)
+    for i in range(9):
+        for j in range(2):
+            d = np.zeros_like(q)
+            d[i, j] = 1e-6
+            num[i, j] = (
+                formation_objective(q + d, c, 0.7) - formation_objective(q - d, c, 0.7)
+            ) / 2e-6
+    np.testing.assert_allclose(grad, num, atol=1e-6)
+
+
+def test_residuals_name_each_violation() -> None:
+    prob = FormationProblem.create(SQUARE, 4, faulty=[[2.0, 1.0]])
+    good = np.array([[0.5, 2.0], [2.0, 3.5], [3.5, 2.0], [2.0, 0.5]])
+    res = constraint_residuals(good, prob)
+    assert res["boundary"] == 0 and res["pairwise"] == 0 and res["centroid"] < 1e-12
+    assert res["faulty"] == pytest.approx(0.1)  # (2, .5) is 0.5 from the faulty robot, d_r 0.6
+    out = good + np.array([[-1.0, 0], [0, 0], [0, 0], [1.0, 0]])  # centroid kept, one outside
+    assert constraint_residuals(out, prob)["boundary"] == pytest.approx(0.5)
+    close = np.array([[1.8, 2.0], [2.2, 2.0], [1.0, 1.0], [3.0, 3.0]])
+    assert constraint_residuals(close, prob)["pairwise"] == pytest.approx(0.2)
+    shifted = good + 0.25
+    assert constraint_residuals(shifted, prob)["centroid"] == pytest.approx(0.25 * np.sqrt(2))
+    with pytest.raises(InvalidInputError, match="must have 4 rows, got 3"):
+        constraint_residuals(good[:3], prob)
+
+
+def test_margin_moves_the_boundary_inward() -> None:
+    prob = FormationProblem.create(SQUARE, 4, params=FormationParams(margin=0.3))
+    q = np.array([[0.1, 2.0], [2.0, 3.9], [3.9, 2.0], [2.0, 0.1]])
+    assert constraint_residuals(q, prob)["boundary"] == pytest.approx(0.2)
+
+
+def test_packing_bound_is_valid_and_useful() -> None:
+    # a 4 x 4 square holds a 7 x 7 grid at d_r = 0.6 (49 points) ...
+    assert packing_bound(SQUARE, 0.6) >= 49
+    # ... and the bound is not absurdly loose (a hexagonal packing gives about 60)
+    assert packing_bound(SQUARE, 0.6) <= 80
+
+
+def test_starts_are_deterministic_and_labelled() -> None:
+    prob = FormationProblem.create(SQUARE, 6)
+    a = structured_starts(prob, 7, seed=4)
+    b = structured_starts(prob, 7, seed=4)
+    assert [s[0] for s in a] == [s[0] for s in b] and len(a) == 7
+    for (_, qa), (_, qb) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(qa, qb)
+        assert qa.shape == (6, 2)
+    assert any(lbl.startswith("random") for lbl, _ in a)
+    assert any(lbl.startswith("shape") for lbl, _ in a)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2])
+def test_fewer_than_three_robots_is_infeasible(n: int) -> None:
+    with pytest.raises(InfeasibleError, match=rf"n_robots = {n}.*d_r = 0.6.*area 16"):
+        solve_formation(SQUARE, n)
+
+
+def test_too_many_robots_names_n_dr_and_size() -> None:
+    with pytest.raises(InfeasibleError, match=r"n = 200 .*d_r = 0.6 m.*area 16 m\^2"):
+        solve_formation(SQUARE, 200)
+
+
+def test_faulty_robots_that_leave_no_room() -> None:
+    ang = np.deg2rad([90, 210, 330])
+    tri = ConvexPolygon(0.45 * np.column_stack([np.cos(ang), np.sin(ang)]))
+    # 3 robots fit alone (side 0.78 >= d_r = 0.5) ...
+    res = solve_formation(tri, 3, params=FormationParams(d_r=0.5), starts=3)
+    assert res.max_violation <= 1e-6
+    # ... but every point lies within 0.45 of the centroid: a faulty robot there leaves
+    # no room (found by the failure of every start, not by the a-priori bound).
+    with pytest.raises(InfeasibleError, match=r"n = 3 robots at d_r = 0.5 m .*area 0.263"):
+        solve_formation(tri, 3, faulty=[[0.0, 0.0]], params=FormationParams(d_r=0.5), starts=3)
+    # and the a-priori check: a team that fills the square, plus faulty robots inside
+    grid = [[x, y] for x in (0.5, 1.5, 2.5, 3.5) for y in (0.5, 1.5, 2.5, 3.5)]
+    n_max = packing_bound(SQUARE, 0.6)
+    with pytest.raises(InfeasibleError, match="faulty robots leave no room"):
+        solve_formation(SQUARE, n_max - 4, faulty=grid)
+
+
+def test_margin_larger_than_inradius_is_infeasible() -> None:
+    with pytest.raises(InfeasibleError, match=r"margin = 2\.5"):
+        solve_formation(SQUARE, 4, params=FormationParams(margin=2.5))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"method": "newton"}, "method must be one of"),
+        ({"backend": "nosuchsolver"}, "unknown backend 'nosuchsolver'"),
+        ({"backend": "qpsolvers:gurobi_x"}, "not installed"),
+        ({"backend": "matlab:fmincon"}, "family must be"),
+        ({"method": "slsqp", "backend": "qpsolvers:daqp"}, "single backend"),
+        ({"starts": 0}, "starts must be a positive integer"),
+        ({"starts": 2.5}, "starts must be a positive integer"),
+        ({"seed": -1}, "seed must be a non-negative integer"),
+        ({"initial": np.zeros((3, 2))}, r"initial must have shape \(4, 2\)"),
+        ({"initial": [[0, 0], [1, 1], [2, np.nan], [3, 3]]}, "initial must be finite"),
+        ({"faulty": [1.0, 2.0, 3.0]}, "faulty must have shape"),
+        ({"params": {"d_r": 0.6}}, "params must be a FormationParams"),
+    ],
+)
+def test_bad_arguments_raise_invalid_input(kwargs: dict, match: str) -> None:
+    with pytest.raises(InvalidInputError, match=match):
+        solve_formation(SQUARE, 4, **kwargs)
+
+
+def test_bad_polygon_and_count() -> None:
+    with pytest.raises(InvalidInputError, match="not convex"):
+        solve_formation([[0, 0], [2, 0], [1, 0.2], [2, 2], [0, 2]], 4)
+    with pytest.raises(InvalidInputError, match="n_robots must be an integer"):
+        solve_formation(SQUARE, 4.0)  # type: ignore[arg-type]
+
+
+def test_backend_naming() -> None:
+    assert resolve_backend(None, 12) == ("qpsolvers", "daqp")
+    assert resolve_backend("cvxpy") == ("cvxpy", "CLARABEL")
+    assert resolve_backend("cvxpy/clarabel") == ("cvxpy", "CLARABEL")
+    assert resolve_backend("daqp") == ("qpsolvers", "daqp")
+    assert resolve_backend("QPSOLVERS:OSQP") == ("qpsolvers", "osqp")
+
+
+def test_solver_failure_is_wrapped(monkeypatch: pytest.MonkeyPatch) -> None:
+    import qpsolvers
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("backend exploded")
+
+    monkeypatch.setattr(qpsolvers, "solve_qp", broken)
+    with pytest.raises(SolverError, match=r"\[qpsolvers:daqp\].*backend exploded"):
+        solve_formation(SQUARE, 4, starts=2)
