@@ -567,9 +567,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         written.append(plotting.save_figure(fig, out / f"{stem}.png", dpi=150))
     if args.animate:
         written.append(
-            plotting.animate_run(
-                run, out / "animation.gif", fps=args.fps, max_frames=args.frames
-            )
+            plotting.animate_run(run, out / "animation.gif", fps=args.fps, max_frames=args.frames)
         )
     wall = time.perf_counter() - wall0
     text = _summary(run, wall, written)
