@@ -462,3 +462,34 @@ def test_bench_independent_check_rejects_an_unsafe_command():
     bad_cmd = 10.0 * d[i, j] / np.linalg.norm(d[i, j])
     bad = SafetyResult(bad_cmd, True, 1.0, 0.0, "ok")
     assert not _check(bad, "transport", inst, f)
+
+
+@pytest.mark.parametrize("backend", ["daqp", "quadprog", "osqp", "cvxpy"])
+def test_relaxed_policy_with_every_kind_of_backend(backend):
+    f = make(v_max=0.5, balance_margin=0.02, backend=backend)
+    q = np.array([1.0, 1.0])
+    r = f.filter_mover(q, [0.0, -1.0], SQUARE, NONE, SUPPORTS)
+    assert r.status == "relaxed" and 0.0 < r.relaxation <= 1.0
+    normals, offsets = balance_halfplanes(SQUARE.centroid, SUPPORTS)
+    assert np.all(normals @ (q + DT * r.command) - offsets >= -1e-6)
+
+
+def test_obstacle_that_is_also_a_support_gives_one_row():
+    f = SafetyFilter(SafetyParams(gamma=GAMMA), IAPFParams(), DT, fast_path=False)
+    sup = np.array([[1.4, 1.0], [0.4, 0.4], [0.4, 1.6]])  # hold c_o alone: no balance rows
+    one = f.filter_mover([1.0, 1.0], [10.0, 0.0], SQUARE, sup[:1], None)
+    both = f.filter_mover([1.0, 1.0], [10.0, 0.0], SQUARE, sup[:1], sup)
+    assert one.n_rows == both.n_rows == 1  # the far supports are implied by the box
+    np.testing.assert_allclose(both.command, one.command)
+
+
+def test_balance_cache_follows_the_supports():
+    f = make(balance_margin=0.0)
+    q, u = np.array([1.15, 1.2]), np.array([10.0, -10.0])
+    tipping = f.filter_mover(q, u, SQUARE, NONE, SUPPORTS)
+    assert tipping.changed and math.isfinite(tipping.balance)
+    holding = np.vstack([SUPPORTS, [[1.0, 1.8]]])  # now the others hold c_o alone
+    free = f.filter_mover(q, u, SQUARE, NONE, holding)
+    assert free.balance == math.inf and not free.changed
+    again = f.filter_mover(q, u, SQUARE, NONE, SUPPORTS)
+    np.testing.assert_allclose(again.command, tipping.command)
