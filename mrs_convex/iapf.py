@@ -10,6 +10,7 @@ robots, and -- during repositioning -- the other robots); distances are centre d
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -374,11 +375,20 @@ def local_minimum_condition(
 class StallDetector:
     """The local-minimum condition, second form (``MotionParams.stall_time/stall_dist``).
 
-    Explicit Euler on a stiff repulsive field can settle into a small limit cycle around
-    a local minimum instead of driving the force to zero; the robot then oscillates in
-    place. This detector reports a stall when the displacement over the last
-    ``stall_time`` seconds is below ``stall_dist`` (it needs a full window of samples,
-    and :meth:`reset` restarts the window whenever the goal changes).
+    Explicit Euler on a stiff repulsive field can settle into a limit cycle around a
+    local minimum instead of driving the force to zero (measured: with ``dt = 0.02`` s a
+    robot trapped as in Fig. 3.2 jumps back and forth by ``v_max * dt = 0.2`` m forever,
+    its force never below 10 m/s). The robot then makes no progress. This detector
+    reports a stall when, over the last ``stall_time`` seconds, the robot got no closer to
+    its goal than it had been before by at least ``stall_dist``:
+
+    .. math:: \\min_{window} \\|q_d - q\\| > \\min_{before} \\|q_d - q\\| - \\text{stall\\_dist}
+
+    A robot standing still stalls too. A free robot never does before arriving: near a
+    target its speed ``k_att * d`` exceeds ``stall_dist / stall_time`` unless
+    ``d < stall_dist / (k_att * stall_time)`` (0.0028 m with the defaults, below
+    ``goal_tol``). The window needs ``stall_time`` of samples; call :meth:`reset` whenever
+    the goal changes.
 
     Parameters
     ----------
@@ -389,18 +399,22 @@ class StallDetector:
     def __init__(self, motion: MotionParams) -> None:
         self._window = max(1, round(motion.stall_time / motion.dt))
         self._dist = motion.stall_dist
-        self._hist: deque[NDArray[np.float64]] = deque(maxlen=self._window + 1)
+        self._hist: deque[float] = deque()
+        self._best_before = math.inf
 
     def reset(self) -> None:
         """Forget the history (call when the goal changes)."""
         self._hist.clear()
+        self._best_before = math.inf
 
-    def update(self, q: ArrayLike) -> bool:
-        """Record position ``q``; True if the robot stalled over the last window."""
-        self._hist.append(np.array(q, dtype=float))
+    def update(self, q: ArrayLike, goal: ArrayLike) -> bool:
+        """Record position ``q`` heading to ``goal``; True if the robot stalled."""
+        d = float(np.linalg.norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float)))
+        self._hist.append(d)
         if len(self._hist) <= self._window:
             return False
-        return bool(np.linalg.norm(self._hist[-1] - self._hist[0]) < self._dist)
+        self._best_before = min(self._best_before, self._hist.popleft())
+        return bool(min(self._hist) > self._best_before - self._dist)
 
 
 def involved_obstacles(q: ArrayLike, obstacles: ArrayLike, rho_o: float) -> NDArray[np.intp]:

@@ -507,7 +507,7 @@ def _move_robot(
         if not done:
             tol = motion.temp_tol if temp is not None else motion.goal_tol
             by_force = local_minimum_condition(forces.total, q, goal, motion, tol=tol)
-            stalled = (not by_force) and stall.update(q)
+            stalled = (not by_force) and stall.update(q, goal)
             if by_force or stalled:
                 inv = involved_obstacles(q, obs, iapf.rho_o)
                 by = tuple(obs_labels[j] for j in inv)

@@ -136,16 +136,22 @@ def test_local_minimum_condition():
 
 def test_stall_detector():
     m = MotionParams(dt=0.01, stall_time=0.1, stall_dist=0.005)
+    goal = [1.0, 0.0]
     s = StallDetector(m)
-    hits = [s.update([0.0, 0.0]) for _ in range(11)]
-    assert hits[:10] == [False] * 10 and hits[10]  # needs a full window of 0.1 s
+    hits = [s.update([0.0, 0.0], goal) for _ in range(11)]
+    assert hits[:10] == [False] * 10 and hits[10]  # standing still; needs a 0.1 s window
     s.reset()
-    moving = [s.update([0.01 * k, 0.0]) for k in range(30)]
-    assert not any(moving)
-    # oscillating in place (limit cycle) is a stall too
+    moving = [s.update([0.01 * k, 0.0], goal) for k in range(60)]
+    assert not any(moving)  # 1 cm per step toward the goal
+    # a period-2 limit cycle (explicit Euler at a trap) makes no progress: a stall, even
+    # though it moves 0.2 m every step
     s.reset()
-    osc = [s.update([0.001 * (-1) ** k, 0.0]) for k in range(30)]
-    assert osc[-1]
+    osc = [s.update([0.2 * (k % 2), 0.0], goal) for k in range(30)]
+    assert not any(osc[:11]) and osc[-1]
+    # creeping slower than stall_dist per stall_time is a stall too
+    s.reset()
+    creep = [s.update([0.0004 * k, 0.0], goal) for k in range(30)]
+    assert creep[-1]
 
 
 # -- Sec. 3.4: the four steps ----------------------------------------------------------

@@ -83,6 +83,17 @@ def test_fig_3_2_obstacle_on_the_path_traps_and_the_robot_escapes():
     assert_invariants(r, env)
 
 
+def test_limit_cycle_at_a_coarse_step_is_caught_by_the_stall_condition():
+    # dt = 0.02 s: at the trap explicit Euler jumps back and forth by v_max * dt = 0.2 m
+    # and the force never drops below force_tol; the stall form of the condition fires.
+    env = [Obstacle("C", [3.0, 3.0])]
+    r = reconfigure(SQUARE, START, [4], env, targets=SPOTS, motion=M.replace(dt=0.02))
+    assert r.success
+    lm = r.events_of("local_minimum", 1)
+    assert [e.detail["condition"] for e in lm] == ["stall"] and lm[0].by == ("C",)
+    assert_invariants(r, env)
+
+
 # -- Fig. 3.3: overlapping fields of two obstacles -------------------------------------
 
 
