@@ -36,6 +36,7 @@ __all__ = [
     "local_minimum_condition",
     "obstacle_repulsion",
     "perpendicular_direction",
+    "reaching_target_condition",
     "robot_forces",
     "transport_forces",
 ]
@@ -370,6 +371,18 @@ def local_minimum_condition(
     dist = float(np.linalg.norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float)))
     arrive = motion.goal_tol if tol is None else float(tol)
     return bool(np.linalg.norm(f) < motion.force_tol and dist > arrive)
+
+
+def reaching_target_condition(q: ArrayLike, goal: ArrayLike, tol: float) -> bool:
+    """The "reaching temporary target" / "reaching final target" conditions of Sec. 3.6.
+
+    True when the robot is closer than ``tol`` to the goal: ``motion.temp_tol`` for a
+    temporary target (the robot has escaped the local minimum, the temporary target
+    disappears and the real one is restored), ``motion.goal_tol`` for the final target
+    (the robot has finished repositioning; the next robot in the queue starts).
+    """
+    d = float(np.linalg.norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float)))
+    return d <= tol
 
 
 class StallDetector:

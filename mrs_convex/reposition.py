@@ -57,6 +57,7 @@ from .iapf import (
     choose_temporary_target,
     involved_obstacles,
     local_minimum_condition,
+    reaching_target_condition,
     robot_forces,
 )
 from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
@@ -492,8 +493,8 @@ def _move_robot(
         balance = support_margin(c_o, np.vstack([supports, q]))
         # -- Sec. 3.6 conditions ---------------------------------------------------------
         d_final = float(np.linalg.norm(target - q))
-        done = d_final <= motion.goal_tol
-        if not done and temp is not None and float(np.linalg.norm(temp - q)) <= motion.temp_tol:
+        done = reaching_target_condition(q, target, motion.goal_tol)
+        if not done and temp is not None and reaching_target_condition(q, temp, motion.temp_tol):
             events.append(
                 Event(
                     "escaped", robot, t, detail={"position": q.tolist(), "temporary": temp.tolist()}

@@ -22,6 +22,7 @@ from mrs_convex.iapf import (
     local_minimum_condition,
     obstacle_repulsion,
     perpendicular_direction,
+    reaching_target_condition,
     robot_forces,
 )
 from mrs_convex.params import IAPFParams, MotionParams
@@ -132,6 +133,14 @@ def test_local_minimum_condition():
     assert not local_minimum_condition([0.01, 0.0], [0, 0], [0.04, 0], m, tol=m.temp_tol)
     # a free robot arriving is never "trapped": force k_att * d < force_tol only if d < goal_tol
     assert m.force_tol / P.k_att < m.goal_tol
+
+
+def test_reaching_target_conditions():
+    m = MotionParams()
+    assert reaching_target_condition([0, 0], [0.009, 0], m.goal_tol)
+    assert not reaching_target_condition([0, 0], [0.011, 0], m.goal_tol)
+    assert reaching_target_condition([0, 0], [0.03, 0.03], m.temp_tol)
+    assert not reaching_target_condition([0, 0], [0.04, 0.04], m.temp_tol)
 
 
 def test_stall_detector():
