@@ -13,9 +13,10 @@ An instance is a state with n robots under an octagon, 10 obstacles placed just 
 the clearance of some robots (so clearance rows bind), robots on a jittered grid (pairwise
 rows bind in ``movers``), and IAPF-like commands of random direction and speed up to
 v_max. Per row: median / min / max / IQR of the wall time of one filter step
-(``time``), the raw backend call time alone (``solve``), ``overhead`` = step - solve,
-their per-step ratio (``ratio``), the wall time of a plain ``qpsolvers.solve_qp`` call on
-the same QP with prebuilt dense matrices (``api_solve``; ``qp`` mode, not for cvxpy),
+(``time``), the raw backend call time alone (``solve``), ``overhead`` = median of
+step - solve over the steps that solved, their per-step ratio (``ratio``), the wall time
+of a plain ``qpsolvers.solve_qp`` call on the same QP with prebuilt dense matrices
+(``api_solve``; ``qp`` mode, not for cvxpy),
 ``ratio_api`` = median step / median ``api_solve``, the rows passed to the solver, the
 fraction of steps that returned a command (``feasible_rate``), the fraction of those whose
 command passed an independent check of the true nonlinear barriers after one Euler step
@@ -140,6 +141,11 @@ def _check(res: SafetyResult, method: str, inst: dict[str, Any], filt: SafetyFil
     return bool(ok)
 
 
+def _short(backend: str) -> str:
+    """Table label of a backend: ``daqp`` (direct), ``qps/<name>``, ``cvxpy[/<SOLVER>]``."""
+    return backend.replace("qpsolvers/", "qps/")
+
+
 def _api_solver(backend: str) -> str | None:
     """The qpsolvers name of a backend (``None`` for cvxpy: no plain-API equivalent)."""
     if backend.startswith("cvxpy"):
@@ -248,7 +254,7 @@ def _bench_one(
     reps: int,
 ) -> dict[str, Any]:
     row: dict[str, Any] = {
-        "method": f"safety {method} {mode} {backend}",
+        "method": f"{method} {mode} {_short(backend)}",
         "filter": method,
         "mode": mode,
         "backend": backend,
@@ -266,6 +272,7 @@ def _bench_one(
     steps: list[float] = []
     solves: list[float] = []
     ratios: list[float] = []
+    overheads: list[float] = []
     n_rows: list[int] = []
     failures: list[str] = []
     answered = verified = fast = total = 0
@@ -285,6 +292,7 @@ def _bench_one(
                 elif res.solve_time > 0:
                     solves.append(res.solve_time)
                     ratios.append(step / res.solve_time)
+                    overheads.append(step - res.solve_time)
                 if res.status == "hold":
                     if len(failures) < 10:
                         failures.append(f"hold: {res.reason}")
@@ -305,7 +313,7 @@ def _bench_one(
             "time": st,
             "solve": sv["median"] if sv else None,
             "solve_stats": sv,
-            "overhead": (st["median"] - sv["median"]) if st and sv else None,
+            "overhead": float(np.median(overheads)) if overheads else None,
             "ratio": _stats(ratios),
             "api_solve": sa["median"] if sa else None,
             "ratio_api": (st["median"] / sa["median"]) if st and sa else None,
