@@ -869,6 +869,7 @@ def reconfigure(
     env_pos = np.array([o.position for o in env], dtype=float).reshape(-1, 2)
     moves: dict[int, RobotMove] = {}
     failure: str | None = None
+    culprit: int = survivors[0]
     min_clear = _initial_clearance(q, ids, survivors, env_pos)
     min_bound = float(np.min(polygon.boundary_distance(q)))
     min_bal = hull_margin(c_o, q)
@@ -923,16 +924,17 @@ def reconfigure(
         min_bal = min(min_bal, float(np.min(move.balance)))
         t = move.t_end
         if why is not None:
-            failure = why
+            failure, culprit = why, robot
             break
         rq.moved(robot)
     if failure is None and not rq.finished:
+        blocked = rq.blocked()
         failure = "no waiting robot can reposition (Sec. 3.6): " + "; ".join(
-            f"robot {r}: {why}" for r, why in rq.blocked().items()
+            f"robot {r}: {why}" for r, why in blocked.items()
         )
+        culprit = next(iter(blocked), rq.pending[0])
     if failure is not None:
-        who = next(iter(rq.pending), survivors[0]) if rq.pending else survivors[0]
-        events.append(Event("failure", who, t, detail={"reason": failure}))
+        events.append(Event("failure", culprit, t, detail={"reason": failure}))
         logger.warning("reconfiguration failed: %s", failure)
     travel = {k: (moves[k].travel if k in moves else 0.0) for k in survivors}
     return ReconfigurationResult(

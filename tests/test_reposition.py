@@ -150,7 +150,7 @@ def test_stuck_queue_is_a_reported_failure():
     assert not r.success
     assert r.executed_order == (2, 3)
     assert "robot 1" in r.failure and "different sides" in r.failure
-    assert kinds(r)[-1] == "failure"
+    assert kinds(r)[-1] == "failure" and r.events[-1].robot == 1
     assert r.events[-1].detail["reason"] == r.failure
     assert 1 not in r.moves
 
@@ -188,6 +188,7 @@ def test_collision_is_detected_when_repulsion_is_off():
     env = [Obstacle("C", [3.0, 3.0])]
     r = reconfigure(SQUARE, START, [4], env, targets=SPOTS, iapf=P.replace(k_rep_o=0.0))
     assert not r.success and "collided with C" in r.failure
+    assert r.events[-1].kind == "failure" and r.events[-1].robot == 1
     assert r.min_clearance < P.rho_c
 
 
