@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -37,6 +38,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT})"
     )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        metavar="N",
+        help="worker processes (default: %(default)s); figures sharing results stay together",
+    )
     p.add_argument("--list", action="store_true", help="list the figures and their builders")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -56,7 +64,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         specs = resolve_names(args.only) if args.only else all_specs()
     except ValueError as exc:
         parser.error(str(exc))  # exits with status 2
-    summary = run_figures(specs, args.out, progress=not args.no_progress)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
+    summary = run_figures(specs, args.out, progress=not args.no_progress, jobs=args.jobs)
     width = max(len(k) for k in summary.entries)
     for key, e in summary.entries.items():
         if e["status"] != "built":

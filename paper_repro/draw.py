@@ -56,7 +56,9 @@ def finish_axes(
 ) -> None:
     """Equal aspect, a little room around the data, grid, labels in metres."""
     if equal:
-        ax.set_aspect("equal", adjustable="datalim")
+        # fixed limits (set before this call) keep the box; free ones adapt the data limits
+        fixed = not (ax.get_autoscalex_on() and ax.get_autoscaley_on())
+        ax.set_aspect("equal", adjustable="box" if fixed else "datalim")
     ax.margins(pad / 5)
     ax.grid(True, lw=0.3, alpha=0.5)
     ax.set_xlabel("x (m)")

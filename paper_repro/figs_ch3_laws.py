@@ -122,10 +122,10 @@ def fig_3_1(ctx: Context) -> FigureResult:
         lw=2.6,
         label=rf"resultant $F$ (Eq. 3.11): {np.linalg.norm(total):.2f} m/s",
     )
-    finish_axes(ax, f"(a) forces on robot {mover} (arrows {scale:.3f} m per m/s)")
     box = np.vstack([q_all, q + total * scale, obs[env], c_o[None], goal[None]])
     ax.set_xlim(box[:, 0].min() - 0.45, box[:, 0].max() + 0.45)
     ax.set_ylim(box[:, 1].min() - 0.45, box[:, 1].max() + 0.45)
+    finish_axes(ax, f"(a) forces on robot {mover} (arrows {scale:.3f} m per m/s)")
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), fontsize=7.5, ncol=2)
 
     # (b) tip to tail, to scale: the components add up to the resultant
@@ -257,7 +257,12 @@ def fig_3_4(ctx: Context) -> FigureResult:
         note = "chosen (closest to $c_o$)" if chosen else ("feasible" if feas else "infeasible")
         if not feas and not bool(poly.contains(p)):
             note += ": outside the object"
-        ax.annotate(f"${name}$ {note}", p + np.array([0.1, 0.06]), fontsize=9, color="tab:purple")
+        ax.annotate(
+            f"${name}$ {note}",
+            p + (np.array([0.1, 0.06]) if name == "P_1" else np.array([0.1, -0.2])),
+            fontsize=9,
+            color="tab:purple",
+        )
     if choice.target is not None:
         ax.annotate(
             "",

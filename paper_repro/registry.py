@@ -193,20 +193,32 @@ Builder = Callable[["Context"], FigureResult]
 
 @dataclass(frozen=True)
 class FigureSpec:
-    """One figure slot: its key, caption and builder (``None`` until registered)."""
+    """One figure slot: its key, caption and builder (``None`` until registered).
+
+    ``group`` names the figures that share memoised results (``Context.memo``): with
+    ``--jobs`` > 1 a group is built in one worker process, in thesis order.
+    """
 
     key: str
     title: str
     builder: Builder | None = None
     module: str | None = None
     scenario: str | None = None
+    group: str | None = None
+
+    @property
+    def group_key(self) -> str:
+        """The group this figure is built in (its own key when it shares nothing)."""
+        return self.group or self.key
 
 
 _BUILDERS: dict[str, FigureSpec] = {}
 _DISCOVERED = False
 
 
-def figure(key: str, *, scenario: str | None = None) -> Callable[[Builder], Builder]:
+def figure(
+    key: str, *, scenario: str | None = None, group: str | None = None
+) -> Callable[[Builder], Builder]:
     """Decorator registering ``builder`` for figure ``key`` (a key of the thesis list).
 
     Parameters
@@ -216,6 +228,10 @@ def figure(key: str, *, scenario: str | None = None) -> Callable[[Builder], Buil
         :data:`EXTRA_FIGURES`.
     scenario
         The scenario file the builder reads (for the report), if any.
+    group
+        Figures that reuse each other's results through ``Context.memo`` (e.g. Fig. 3.8,
+        3.9, 3.10 and 4.2 all start from the Fig. 3.8 run) name the same group, so that
+        parallel runs build them in one process and compute the shared result once.
     """
     titles = {**THESIS_FIGURES, **EXTRA_FIGURES}
     if key not in titles:
@@ -225,7 +241,7 @@ def figure(key: str, *, scenario: str | None = None) -> Callable[[Builder], Buil
         if key in _BUILDERS and _BUILDERS[key].builder is not builder:
             other = _BUILDERS[key].module
             raise ValueError(f"figure {key!r} already has a builder (in {other})")
-        _BUILDERS[key] = FigureSpec(key, titles[key], builder, builder.__module__, scenario)
+        _BUILDERS[key] = FigureSpec(key, titles[key], builder, builder.__module__, scenario, group)
         return builder
 
     return register

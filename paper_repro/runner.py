@@ -118,19 +118,7 @@ def _save_png(result: FigureResult, path: Path) -> None:
 
 
 def _build_one(spec: FigureSpec, ctx: Context) -> dict[str, Any]:
-    entry: dict[str, Any] = {
-        "title": spec.title,
-        "status": "not built",
-        "reason": None,
-        "image": None,
-        "scenario": spec.scenario,
-        "events": [],
-        "checks": {},
-        "check_details": {},
-        "passed": False,
-        "time_s": 0.0,
-        "built_at": datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
-    }
+    entry = _failed_entry(spec, None)
     t0 = time.perf_counter()
     try:
         if spec.builder is None:
@@ -175,11 +163,28 @@ def _load_previous(path: Path) -> dict[str, dict[str, Any]]:
     return data if isinstance(data, dict) else {}
 
 
+def _build_group(specs: list[FigureSpec], out_dir: str) -> list[tuple[str, dict[str, Any]]]:
+    """Build one group of figures in this process (a worker of a parallel run)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    ctx = Context(out_dir=Path(out_dir))
+    return [(spec.key, _build_one(spec, ctx)) for spec in specs]
+
+
+def _groups(specs: list[FigureSpec]) -> list[list[FigureSpec]]:
+    groups: dict[str, list[FigureSpec]] = {}
+    for spec in specs:
+        groups.setdefault(spec.group_key, []).append(spec)
+    return list(groups.values())
+
+
 def run_figures(
     specs: list[FigureSpec] | None = None,
     out_dir: Path | str = "paper_repro/out",
     *,
     progress: bool = True,
+    jobs: int = 1,
 ) -> RunSummary:
     """Build ``specs`` (default: every figure) into ``out_dir``; write events.json, report.md.
 
@@ -192,6 +197,9 @@ def run_figures(
         Output folder (created if missing).
     progress
         Show a tqdm progress bar on stderr.
+    jobs
+        Worker processes. 1 builds everything here, in order; more builds the figure
+        groups (:attr:`FigureSpec.group_key`) in a process pool.
     """
     import matplotlib
 
@@ -201,14 +209,42 @@ def run_figures(
     specs = all_specs() if specs is None else specs
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    ctx = Context(out_dir=out)
     summary = RunSummary(out_dir=out)
     t0 = time.perf_counter()
-    bar = tqdm(specs, file=sys.stderr, disable=not progress, unit="fig", dynamic_ncols=True)
-    for spec in bar:
-        bar.set_postfix_str(spec.key)
-        summary.entries[spec.key] = _build_one(spec, ctx)
+    built: dict[str, dict[str, Any]] = {}
+    bar = tqdm(
+        total=len(specs), file=sys.stderr, disable=not progress, unit="fig", dynamic_ncols=True
+    )
+    groups = _groups(specs)
+    if jobs <= 1 or len(groups) <= 1:
+        ctx = Context(out_dir=out)
+        for spec in specs:
+            bar.set_postfix_str(spec.key)
+            built[spec.key] = _build_one(spec, ctx)
+            bar.update(1)
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        # longest groups first keeps the workers busy
+        groups.sort(key=len, reverse=True)
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context(method)) as pool:
+            futures = {pool.submit(_build_group, g, str(out)): g for g in groups}
+            for fut in as_completed(futures):
+                group = futures[fut]
+                try:
+                    done = fut.result()
+                except Exception as exc:  # the worker died: report every figure of it
+                    done = [
+                        (s.key, _failed_entry(s, f"error: worker failed: {exc!r}")) for s in group
+                    ]
+                for key, entry in done:
+                    built[key] = entry
+                bar.set_postfix_str(group[-1].key)
+                bar.update(len(group))
     bar.close()
+    summary.entries = {s.key: built[s.key] for s in specs}
     summary.total_time = time.perf_counter() - t0
 
     known = [s.key for s in all_specs()]
@@ -218,6 +254,22 @@ def run_figures(
     write_atomic(out / "events.json", json.dumps(merged, indent=1) + "\n")
     write_atomic(out / "report.md", render_report(merged, summary))
     return summary
+
+
+def _failed_entry(spec: FigureSpec, reason: str | None) -> dict[str, Any]:
+    return {
+        "title": spec.title,
+        "status": "not built",
+        "reason": reason,
+        "image": None,
+        "scenario": spec.scenario,
+        "events": [],
+        "checks": {},
+        "check_details": {},
+        "passed": False,
+        "time_s": 0.0,
+        "built_at": datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
+    }
 
 
 def _mark(ok: bool) -> str:

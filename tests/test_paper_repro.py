@@ -207,3 +207,11 @@ def test_fig_3_1_check_catches_a_wrong_force_law(tmp_path, monkeypatch):
     assert e["checks"]["rep_e1_matches_equation"] is False
     assert e["checks"]["arrows_sum_to_resultant"] is True  # the sum is still consistent
     assert np.isclose(e["metrics"]["magnitudes"]["rep_e1"], 14.3385, atol=1e-3)
+
+
+def test_parallel_run_matches_sequential_checks(tmp_path):
+    specs = resolve_names(["fig_2_3", "fig_3_7", "fig_4_1"])
+    par = run_figures(specs, tmp_path, progress=False, jobs=2)
+    assert par.ok and list(par.entries) == ["fig_2_3", "fig_3_7", "fig_4_1"]
+    for key, e in par.entries.items():
+        assert e["passed"] and (tmp_path / f"{key}.png").is_file()
