@@ -74,6 +74,14 @@ def test_fig_3_2_obstacle_on_the_path_traps_and_the_robot_escapes():
     # the temporary target is P1 or P2 of C (Eq. 3.12): C +- rho_o * (0, 1)
     tt = np.array(r.events_of("temporary_target", 1)[0].detail["point"])
     assert min(np.linalg.norm(tt - [3.0, 3.8]), np.linalg.norm(tt - [3.0, 2.2])) < 1e-9
+    # Fig. 3.9: |F| ~ 0 at the trap (b), jumps on the temporary target (c), falls near it
+    # (d), jumps when the real target is restored (e), decays at the target
+    f = m.force_magnitude
+    ke = int(np.searchsorted(m.times, r.events_of("escaped", 1)[0].t - 1e-9))
+    assert f[k + 1] > 20 * f[k]  # b -> c
+    assert f[ke - 1] < 0.1 * f[k + 1]  # c -> d
+    assert f[ke] > 10 * f[ke - 1]  # d -> e
+    assert f[-1] < 0.1 and f[-1] < f[ke]
     # the goal switches to the temporary target and back (Fig. 3.9 c, e)
     assert np.any(np.all(np.isclose(m.goal, tt), axis=1))
     np.testing.assert_allclose(m.goal[-1], SPOTS[0])
