@@ -553,6 +553,8 @@ def choose_temporary_target(
     *,
     centroid: ArrayLike | None = None,
     tol: float = 1e-9,
+    exclude: ArrayLike | None = None,
+    exclude_radius: float = 0.0,
 ) -> TemporaryTargetChoice:
     """The four steps of Sec. 3.4 that pick a temporary target to escape a local minimum.
 
@@ -588,6 +590,10 @@ def choose_temporary_target(
         c_o; defaults to ``polygon.centroid``.
     tol
         Slack of the range comparisons, m.
+    exclude, exclude_radius
+        (e, 2) points (e.g. temporary targets this robot already used) whose
+        ``exclude_radius``-neighbourhood no candidate may take (beyond the thesis: a
+        robot trapped again after an escape does not head back to the same point).
     """
     p = as_point(q, "robot position")
     g = as_point(goal, "target")
@@ -618,6 +624,13 @@ def choose_temporary_target(
     dmin = np.min(np.linalg.norm(cands[:, None, :] - obs[None, :, :], axis=-1), axis=1)
     feasible = inside & (dmin >= params.rho_o - tol)
     relaxed = inside & (dmin > params.rho_c + tol)
+    if exclude is not None:
+        ex = as_points(exclude, "exclude")
+        if ex.shape[0]:
+            dex = np.min(np.linalg.norm(cands[:, None, :] - ex[None, :, :], axis=-1), axis=1)
+            fresh = dex > exclude_radius
+            feasible &= fresh
+            relaxed &= fresh
     to_c = np.linalg.norm(cands - c_o, axis=1)
     for level, mask in (("thesis", feasible), ("relaxed", relaxed)):
         if np.any(mask):

@@ -533,7 +533,17 @@ def _move_robot(
                         f"{escapes} temporary targets (motion.max_escapes)"
                     )
                 else:
-                    choice = choose_temporary_target(q, target, polygon, obs, iapf, centroid=c_o)
+                    used = np.array([x["point"] for x in temps]).reshape(-1, 2)
+                    choice = choose_temporary_target(
+                        q,
+                        target,
+                        polygon,
+                        obs,
+                        iapf,
+                        centroid=c_o,
+                        exclude=used,
+                        exclude_radius=motion.temp_tol,
+                    )
                     if choice.target is None:
                         failure = f"robot {robot} trapped at {np.round(q, 4).tolist()}: " + str(
                             choice.reason

@@ -204,6 +204,17 @@ def test_choose_best_candidate_closest_to_centroid_step_4():
     assert ch.chosen == 0 and ch.reason is None
 
 
+def test_used_temporary_targets_can_be_excluded():
+    ch = choose_temporary_target(
+        [1.9, 2.5], [5, 2.5], BIG, [[2.5, 2.5]], P, exclude=[[2.5, 3.31]], exclude_radius=0.05
+    )
+    np.testing.assert_allclose(ch.target, [2.5, 1.7])
+    ch = choose_temporary_target(
+        [1.9, 2.5], [5, 2.5], BIG, [[2.5, 2.5]], P, exclude=[[2.5, 3.3], [2.5, 1.7]]
+    )
+    assert ch.target is None
+
+
 def test_candidates_inside_a_repulsive_range_are_not_feasible_step_3():
     # A second obstacle 0.5 m from P1 = (2.5, 3.3) makes it infeasible: P2 is chosen,
     # even though it is farther from c_o.
