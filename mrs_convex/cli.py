@@ -262,8 +262,8 @@ def _plot_formation(polygon: Any, result: Any, faulty: Any, path: str) -> None:
         ax.scatter([c[0]], [c[1]], marker="x", s=80, color="tab:red", zorder=4, label="$c_o$")
         ax.set_aspect("equal")
         ax.set_title(f"n = {len(q)}, objective {result.objective:.4g}")
-        ax.legend(loc="best", fontsize=8)
-        save_figure_atomic(fig, path, dpi=120)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        save_figure_atomic(fig, path, dpi=120, bbox_inches="tight")
     finally:
         plt.close(fig)
 
