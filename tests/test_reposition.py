@@ -226,6 +226,8 @@ def test_new_formation_is_solved_with_failed_robots_as_obstacles():
         float(np.sum(np.linalg.norm(r.assignment.targets - start[[0, 2, 3]], axis=1)))
     )
     assert kinds(r)[:3] == ["fault", "formation", "assignment"]
+    assert r.events[1].detail["objective"] == pytest.approx(r.formation["objective"])
+    json.dumps(r.to_dict(arrays=False))
     assert_invariants(r)
 
 
