@@ -25,7 +25,14 @@
 
 When ``safety`` is given and enabled, every IAPF command goes through
 ``safety.SafetyFilter.filter_mover`` (with the other supports, so the balance cone is
-enforced); without it the thesis's IAPF runs exactly.
+enforced); without it the thesis's IAPF runs exactly. The filter's status is logged per
+step; a ``"relaxed"`` or ``"hold"`` episode raises a ``safety_relaxed`` / ``safety_hold``
+event. A held robot stands still, so the stall form of the local-minimum condition fires
+after ``motion.stall_time`` and a temporary target is tried.
+
+Unless ``formation`` is given, the new formation keeps the robot radius from the
+boundary (``FormationParams(margin=r)``): spots on the boundary itself cannot be reached
+under Eq. 3.10 (see :func:`reconfigure`).
 
 At every step the run measures, beyond the thesis, the mover's clearance (centre distance
 to every obstacle, failed robot and other robot), its inward distance to the object
