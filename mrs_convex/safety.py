@@ -492,15 +492,15 @@ class SafetyFilter:
     fast_path
         Return ``u_nom`` without a solve when it already satisfies every row (default).
 
-    Notes
-    -----
-    A filter keeps per-shape buffers and caches (the balance half-planes of the current
-    supports, the cvxpy problems): use one filter per thread or process.
-
     Raises
     ------
     InvalidInputError
         Bad ``dt`` or an unknown / uninstalled backend.
+
+    Notes
+    -----
+    A filter keeps per-shape buffers and caches (the balance half-planes of the current
+    supports, the cvxpy problems): use one filter per thread or process.
 
     Examples
     --------
