@@ -15,6 +15,7 @@ Nothing in the library imports this module.
 from __future__ import annotations
 
 import io
+import itertools
 import logging
 import math
 import os
@@ -608,6 +609,7 @@ def draw_force_magnitude(
     """
     tt = np.asarray(t, dtype=float).reshape(-1)
     mm = np.asarray(magnitude, dtype=float).reshape(-1)
+    ok = np.isfinite(tt)  # NaN entries separate the parts of a paused leg
     ax.plot(tt, mm, color=color, lw=1.5, label=label, zorder=3)
     if v_max is not None:
         ax.axhline(v_max, color="0.5", ls=":", lw=1.0, zorder=1)
@@ -626,7 +628,7 @@ def draw_force_magnitude(
             continue
         if not (tt[0] - 1e-9 <= e.t <= tt[-1] + 1e-9):
             continue
-        y = float(np.interp(e.t, tt, mm))
+        y = float(np.interp(e.t, tt[ok], mm[ok]))
         marker, col, text = style
         ax.plot(
             [e.t],
@@ -902,6 +904,9 @@ def mission_figure(
         poly = _attr(res, "polygon", None)
         if poly is not None:
             draw_object(ax, poly, face=OBJECT_FACE, alpha=0.8, label=None, zorder=1.4)
+        draw_trajectories(ax, _reconf_paths(res), lw=1.4, arrows=True)
+        temps, _ = _reconf_temps(res)
+        draw_temporary_targets(ax, temps, None, label="temporary target of a robot", size=10)
         ids, _, final = _reconf_positions(res)
         failed_now = set(_attr(res, "failed", ()))
         keep = [i for i, k in enumerate(ids) if k not in failed_now]
@@ -973,8 +978,17 @@ def force_figures(run: Any) -> dict[str, Any]:
         axes = np.atleast_1d(axes)
         fault_events = [e for e in getattr(result, "events", []) if e.kind == "fault"]
         for ax, (name, parts) in zip(axes, groups.items(), strict=True):
-            t = np.concatenate([p.t for p in parts])
-            mag = np.concatenate([p.magnitude for p in parts])
+            # parts of a leg paused by a fault: a gap (NaN) and a shaded pause between them
+            t = np.concatenate([np.append(p.t, np.nan) for p in parts])[:-1]
+            mag = np.concatenate([np.append(p.magnitude, np.nan) for p in parts])[:-1]
+            for a_part, b_part in itertools.pairwise(parts):
+                ax.axvspan(
+                    float(a_part.t[-1]),
+                    float(b_part.t[0]),
+                    color="0.85",
+                    zorder=0,
+                    label="paused: reconfiguration",
+                )
             evs = [e for p in parts for e in p.events] + fault_events
             vmax = parts[0].params.get("iapf", {}).get("v_max") if parts[0].params else None
             draw_force_magnitude(ax, t, mag, events=evs, label="MRS", v_max=vmax)

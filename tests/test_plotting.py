@@ -82,8 +82,10 @@ def test_transport_force_plot_is_the_logged_magnitude(run: ScenarioRun) -> None:
     y = np.concatenate([leg.magnitude for leg in legs])
     x = np.concatenate([leg.t for leg in legs])
     # leg I -> II was paused by the fault: both parts are on one panel
-    np.testing.assert_allclose(line.get_ydata(), y)
-    np.testing.assert_allclose(line.get_xdata(), x)
+    ok = np.isfinite(line.get_xdata())
+    np.testing.assert_allclose(line.get_ydata()[ok], y)
+    np.testing.assert_allclose(line.get_xdata()[ok], x)
+    assert np.count_nonzero(~ok) == len(legs) - 1  # a gap where the leg was paused
     # the fault is marked
     assert "fault" in {t.get_text() for t in ax.get_legend().get_texts()}
 
