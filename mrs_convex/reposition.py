@@ -576,6 +576,8 @@ def _move_robot(
                             "level": choice.level,
                             "from_obstacle": src,
                             "involved": list(by),
+                            "candidates": choice.candidates.tolist(),
+                            "feasible": [bool(b) for b in choice.feasible],
                         }
                         temps.append(info)
                         events.append(
@@ -584,7 +586,7 @@ def _move_robot(
                                 robot,
                                 t,
                                 by=by,
-                                detail={**{k: v for k, v in info.items() if k != "t"}},
+                                detail={k: v for k, v in info.items() if k != "t"},
                             )
                         )
                         # The new goal acts from the next step on: this sample keeps the

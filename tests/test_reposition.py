@@ -102,6 +102,25 @@ def test_limit_cycle_at_a_coarse_step_is_caught_by_the_stall_condition():
     assert_invariants(r, env)
 
 
+def test_fig_3_11_trap_inside_the_edge_field_escapes_inward():
+    # Robot 1 runs up the left edge inside the edge field (rho_e) and meets B: trapped.
+    # Of B's candidates (Eq. 3.12, u = (-1, 0)) P1 lies outside the object; P2 is taken.
+    start = np.array([[0.15, 1.0], [3.0, 5.0], [5.0, 1.5], [4.5, 4.0]])
+    spots = np.array([[0.15, 5.0], [3.0, 5.0], [5.0, 1.5]])
+    env = [Obstacle("B", [0.4, 3.0])]
+    r = reconfigure(SQUARE, start, [4], env, targets=spots)
+    assert r.success
+    assert kinds(r, 1) == ["local_minimum", "temporary_target", "escaped", "reached"]
+    tt = r.events_of("temporary_target", 1)[0]
+    assert tt.by == ("B",)
+    cands = np.array(tt.detail["candidates"])
+    assert tt.detail["feasible"] == [False, True]
+    assert not SQUARE.contains(cands[0]) and cands[0][0] < 0.0
+    np.testing.assert_allclose(tt.detail["point"], cands[1])
+    assert r.moves[1].boundary.min() > 0.1  # kept inside by Eq. 3.10 all along
+    assert_invariants(r, env)
+
+
 # -- Fig. 3.3: overlapping fields of two obstacles -------------------------------------
 
 
