@@ -156,6 +156,8 @@ class MotionParams(_Params):
         Local-minimum condition, second form: a robot that moved less than
         ``stall_dist`` over the last ``stall_time`` seconds while away from its target is
         trapped too (catches slow limit cycles that never drive the force to zero), s.
+        In repositioning (``iapf.StallDetector``) "moved" is measured as progress toward
+        the goal, so a period-2 Euler oscillation at a trap counts as a stall.
     stall_dist
         See ``stall_time``, m.
     max_time
