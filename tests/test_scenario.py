@@ -139,6 +139,17 @@ def test_reconfiguration_kind_accepts_queue_and_targets() -> None:
     assert sc.targets.shape == (4, 2)
 
 
+def test_readme_scenario_example_is_valid() -> None:
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    section = readme.split("## Scenario files", 1)[1]
+    block = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    sc = Scenario.from_dict(tomllib.loads(block))
+    assert sc.kind == "mission" and sc.n_robots == 8
+    assert [w.label for w in sc.waypoints] == ["I", "II", "III"]
+    assert sc.faults[0].robots == (3, 6) and sc.faults[0].at_waypoint == 1
+    assert sc.goal_tol == 0.02 and sc.formation.margin == 0.2
+
+
 # -- errors name the key, the bad value and the expectation ---------------------------------
 
 ERRORS = [
