@@ -95,7 +95,7 @@ def formation_methods(quick: bool = False) -> list[tuple[str, dict[str, Any]]]:
     ]
     backends = _qpsolvers_backends() + _cvxpy_qp_solvers()
     if quick:
-        keep = {"qpsolvers:daqp", "qpsolvers:quadprog", "cvxpy:CLARABEL", "cvxpy:OSQP"}
+        keep = {"qpsolvers:daqp", "qpsolvers:piqp", "cvxpy:CLARABEL"}
         backends = [b for b in backends if b in keep]
     for b in backends:
         methods.append((f"scp x1 {b}", {"method": "scp", "backend": b, "starts": 1}))
@@ -109,7 +109,7 @@ def _skip_reason(name: str, n: int) -> str | None:
     if name.startswith("slsqp") and n > SLSQP_MAX_N:
         return f"skipped for n > {SLSQP_MAX_N} (time budget)"
     if name.startswith("scp x1") and n > ALL_BACKENDS_MAX_N:
-        fast = ("qpsolvers:daqp", "qpsolvers:quadprog", "qpsolvers:proxqp", "cvxpy:CLARABEL")
+        fast = ("qpsolvers:daqp", "qpsolvers:piqp", "qpsolvers:clarabel", "cvxpy:CLARABEL")
         if not name.endswith(fast):
             return f"skipped for n > {ALL_BACKENDS_MAX_N} (time budget)"
     return None
@@ -144,9 +144,10 @@ def bench_formation(
     sizes
         Robot counts (default 4, 12, 20, 50, 100; ``quick``: 4, 12).
     instances
-        Random instances per size (default 10; ``quick``: 3).
+        Random instances per size (default 10; ``quick``: 2).
     quick
-        Small run: fewer sizes, instances and backends (finishes in well under a minute).
+        Small run: sizes 4 and 12, 2 instances, backends daqp, piqp and cvxpy CLARABEL
+        only (about 15 s on an idle 2-core machine).
     seed
         Seed of the instances (``random_instance(n, seed + i)``).
     methods
@@ -165,9 +166,10 @@ def bench_formation(
     """
     sizes = tuple(sizes) if sizes else (QUICK_SIZES if quick else DEFAULT_SIZES)
     if instances is None:
-        instances = 3 if quick else 10
+        instances = 2 if quick else 10
     methods = methods if methods is not None else formation_methods(quick)
     params = FormationParams()
+    _warm_up(methods)
     rows: list[dict[str, Any]] = []
     for n in sizes:
         polys = [random_instance(n, seed + i, params=params) for i in range(instances)]
@@ -241,6 +243,16 @@ def bench_formation(
                 }
             )
     return rows
+
+
+def _warm_up(methods: list[tuple[str, dict[str, Any]]]) -> None:
+    """Import every backend and solve one tiny instance, so no timing includes imports."""
+    poly = ConvexPolygon([[0, 0], [3, 0], [3, 3], [0, 3]])
+    for _, kwargs in methods:
+        try:
+            solve_formation(poly, 4, **{**kwargs, "starts": 1})
+        except MrsConvexError as exc:
+            log.warning("warm-up of %s failed: %s", kwargs, exc)
 
 
 def _median(values: list[float]) -> float | None:
