@@ -451,14 +451,11 @@ class CvxpySubproblem:
         if not self.prob.is_dcp(dpp=True):  # pragma: no cover - guarded by tests
             raise SolverError("the cvxpy subproblem is not DPP", backend=self.name)
         self.times.build += time.perf_counter() - t0
-        self._compiled = False
 
     def solve(
         self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
     ) -> FloatArray | None:
         """One subproblem: returns the (n, 2) step, or ``None`` if the backend failed."""
-        import cvxpy as cp
-
         problem = self.problem
         n = problem.n
         big = 1e3 * (problem.polygon.diameter + 1.0)
@@ -490,7 +487,7 @@ class CvxpySubproblem:
                 warnings.simplefilter("ignore")
                 opts = dict(_CVXPY_OPTS.get(self.solver, {}))
                 self.prob.solve(solver=self.solver, warm_start=self.solver != "OSQP", **opts)
-        except (cp.error.SolverError, ValueError, ArithmeticError) as exc:
+        except Exception as exc:  # solver interfaces raise anything (e.g. TypeError: PROXQP)
             self.last_error = f"{type(exc).__name__}: {exc}"
             self.last_exception = exc
             self.times.errors += 1
