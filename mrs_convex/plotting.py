@@ -657,9 +657,8 @@ def draw_force_magnitude(
     ax.grid(True, alpha=0.3)
     finite = mm[np.isfinite(mm)]
     top = float(np.max(finite)) if finite.size else 1.0
-    typical = float(np.median(finite)) if finite.size else 1.0
     if log is None:
-        log = top > 50.0 * max(typical, 1e-9) or top > 1e3
+        log = _wide_range(finite)
     if log:
         ax.set_yscale("log")
         ax.set_ylim(
@@ -671,6 +670,16 @@ def draw_force_magnitude(
     if tt.size:
         span = float(tt[-1] - tt[0]) or 1e-3
         ax.set_xlim(tt[0] - 0.015 * span, tt[-1] + 0.015 * span)
+
+
+def _wide_range(values: ArrayLike) -> bool:
+    """Whether a |F| curve needs a logarithmic axis (spikes far above its typical level)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return False
+    top, typical = float(np.max(v)), float(np.median(v))
+    return top > 50.0 * max(typical, 1e-9) or top > 1e3
 
 
 def _finish_map(
@@ -977,6 +986,8 @@ def force_figures(run: Any) -> dict[str, Any]:
         fig, axes = new_figure(n, 1, figsize=(9.0, 2.6 * n + 0.6))
         axes = np.atleast_1d(axes)
         fault_events = [e for e in getattr(result, "events", []) if e.kind == "fault"]
+        # one |F| scale for all panels: logarithmic if any leg spans a wide range
+        log = any(_wide_range(np.concatenate([p.magnitude for p in ps])) for ps in groups.values())
         for ax, (name, parts) in zip(axes, groups.items(), strict=True):
             # parts of a leg paused by a fault: a gap (NaN) and a shaded pause between them
             t = np.concatenate([np.append(p.t, np.nan) for p in parts])[:-1]
@@ -991,7 +1002,7 @@ def force_figures(run: Any) -> dict[str, Any]:
                 )
             evs = [e for p in parts for e in p.events] + fault_events
             vmax = parts[0].params.get("iapf", {}).get("v_max") if parts[0].params else None
-            draw_force_magnitude(ax, t, mag, events=evs, label="MRS", v_max=vmax)
+            draw_force_magnitude(ax, t, mag, events=evs, label="MRS", v_max=vmax, log=log)
             ax.set_title(f"leg {name}", fontsize=10, loc="left")
             _legend(ax, loc="upper right", bbox_to_anchor=None, fontsize=7)
         fig.suptitle("resultant force on the MRS (Eq. 4.3)")
