@@ -758,7 +758,7 @@ def formation_figure(
     draw_obstacles(ax, obstacles, rho_o=rho_o)
     q = np.asarray(positions, dtype=float)
     draw_centroids(ax, polygon, q)
-    draw_robots(ax, q, robot_ids, r=r)
+    draw_robots(ax, q, robot_ids, r=r, label="robot")
     _finish_map(ax, title or f"optimal formation of {q.shape[0]} robots", fit_width=figsize[0])
     return fig
 
