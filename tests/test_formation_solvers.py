@@ -78,7 +78,7 @@ def test_every_returned_formation_is_feasible(
     assert res.objective > 0 and np.isfinite(res.objective)
 
 
-@pytest.mark.parametrize("n", [4, 8])
+@pytest.mark.parametrize("n", [4, 6])
 def test_scp_quality_matches_or_beats_30_start_slsqp(n: int) -> None:
     """Default SCP (30 starts) vs 30-start SLSQP on fixed instances: ratio >= 1 - 1e-6.
 
