@@ -202,6 +202,13 @@ def plot_report(report: dict[str, Any]) -> Any:
         ax.plot(xs, ys, style, label=f"{kind}: {method}", lw=1.2, ms=4)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    sizes = sorted({x for pts in series.values() for x, _ in pts})
+    if sizes:
+        from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+        ax.set_xticks(sizes)
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("robots n")
     ax.set_ylabel("median wall time per solve (s)")
     ax.set_title(f"mrs-convex bench {report['kind']}")
