@@ -404,3 +404,285 @@ def fig_3_3(ctx: Context) -> FigureResult:
             "t_stall": None if lm is None else lm.t,
         },
     )
+
+
+# -- Fig. 3.5 / 3.6: the balance test of Sec. 3.5 ------------------------------------------
+
+
+def _clip(poly: np.ndarray, a: np.ndarray, b: np.ndarray, side: float) -> np.ndarray:
+    """Part of convex polygon ``poly`` where ``side * Eq. 3.14 sign`` w.r.t. line a-b is >= 0."""
+
+    def s(p: np.ndarray) -> float:
+        return side * ((b[1] - a[1]) * p[0] + (a[0] - b[0]) * p[1] + (b[0] * a[1] - a[0] * b[1]))
+
+    out: list[np.ndarray] = []
+    n = len(poly)
+    for i in range(n):
+        p, q = poly[i], poly[(i + 1) % n]
+        sp, sq = s(p), s(q)
+        if sp >= 0:
+            out.append(p)
+        if sp * sq < 0:
+            out.append(p + (q - p) * (sp / (sp - sq)))
+    return np.array(out).reshape(-1, 2)
+
+
+def _eq_3_14(p: np.ndarray, prev: np.ndarray, nxt: np.ndarray) -> float:
+    """Eq. 3.14 written out (the neighbours q_{i-1} = prev, q_{i+1} = nxt)."""
+    (x, y), (xp, yp), (xn, yn) = p, prev, nxt
+    return float((yn - yp) * x + (xp - xn) * y + (xn * yp - xp * yn))
+
+
+def _in_triangle(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> bool:
+    """Barycentric point-in-triangle test (closed)."""
+    m = np.array([b - a, c - a]).T
+    u, v = np.linalg.solve(m, p - a)
+    return bool(u >= 0 and v >= 0 and u + v <= 1)
+
+
+def _balance_figure(ctx: Context, key: str, number: str, letter: str) -> tuple[Any, Checks, dict]:
+    plotting = require("mrs_convex.plotting", "draw_object", "draw_robots")
+    balance = require("mrs_convex.balance", "reposition_feasible")
+    geometry = require("mrs_convex.geometry", "convex_hull", "hull_margin")
+    run = _simple_run(ctx, key)
+    sc, res = run.scenario, run.result
+    poly = sc.polygon
+    c_o = poly.centroid
+    ids = list(res.robot_ids)
+    mover = int(res.planned_order[0])
+    i = ids.index(mover)
+    q = res.start_positions
+    cur, tgt = q[i], res.targets[mover]
+    rest = [j for j in range(len(ids)) if j != i]
+    others = q[rest]
+    labels = [f"robot {ids[j]}" for j in rest]
+    dec = balance.reposition_feasible(c_o, cur, tgt, others, labels=labels)
+    nb = dec.neighbours
+    prev, nxt = (others[nb[0]], others[nb[1]]) if nb is not None else (others[0], others[1])
+    nb_ids = [ids[rest[j]] for j in nb] if nb is not None else []
+
+    fig, ax = plotting.new_figure(figsize=(9.6, 6.2))
+    plotting.draw_object(ax, poly, face=None)
+    verts = poly.vertices
+    for side, col, name in (
+        (1.0, "#dbe9f6", "region of the current position"),
+        (-1.0, "#f6e7d2", "other region"),
+    ):
+        part = _clip(verts, prev, nxt, side * np.sign(_eq_3_14(cur, prev, nxt)))
+        if len(part) >= 3:
+            from matplotlib.patches import Polygon
+
+            ax.add_patch(Polygon(part, closed=True, fc=col, ec="none", zorder=0.5, label=name))
+    d = nxt - prev
+    far = 3.0 * float(np.max(np.ptp(verts, axis=0)))
+    line = np.array([prev - far * d / np.linalg.norm(d), nxt + far * d / np.linalg.norm(d)])
+    seg = _clip_line(line, verts)
+    ax.plot(
+        seg[:, 0],
+        seg[:, 1],
+        color="#6a1b9a",
+        lw=1.6,
+        ls="-.",
+        label=f"split line through robots {nb_ids[0]} and {nb_ids[1]}" if nb_ids else "split line",
+    )
+    from matplotlib.patches import Polygon
+
+    if dec.case != "others_alone":
+        for a, hatch, lab in (
+            (prev, "///", f"triangle (robot {nb_ids[0]}, $q_i$, $q_{{d_i}}$)"),
+            (nxt, "\\\\\\", f"triangle (robot {nb_ids[1]}, $q_i$, $q_{{d_i}}$)"),
+        ):
+            ax.add_patch(
+                Polygon(
+                    np.array([a, cur, tgt]),
+                    closed=True,
+                    fill=False,
+                    hatch=hatch,
+                    ec="#2e7d32",
+                    lw=1.0,
+                    zorder=2,
+                    label=lab,
+                )
+            )
+    hull_all = q[geometry.convex_hull(q)]
+    ax.plot(
+        *np.vstack([hull_all, hull_all[:1]]).T,
+        color="#1565c0",
+        lw=1.0,
+        ls="--",
+        label="support polygon (all robots)",
+    )
+    if dec.case == "others_alone":
+        h = others[geometry.convex_hull(others)]
+        ax.add_patch(
+            Polygon(
+                h,
+                closed=True,
+                fc="#c8e6c9",
+                ec="#2e7d32",
+                lw=1.2,
+                alpha=0.55,
+                zorder=0.8,
+                label="others' support polygon",
+            )
+        )
+    fail = [int(k) for k in res.failed]
+    plotting.draw_failed_robots(ax, [q[ids.index(k)] for k in fail], fail)
+    wait = [k for k in ids if k not in fail and k != mover]
+    plotting.draw_robots(ax, [q[ids.index(k)] for k in wait], wait, label="healthy robot")
+    plotting.draw_robots(ax, [cur], [mover], label=f"robot {mover}: current position $q_i$")
+    plotting.draw_robots(
+        ax, [tgt], [mover], alpha=0.45, label=f"robot {mover}: new position $q_{{d_i}}$"
+    )
+    mv = res.moves.get(mover)
+    if mv is not None:
+        ax.plot(
+            mv.path[:, 0],
+            mv.path[:, 1],
+            color="tab:blue",
+            lw=1.2,
+            label=f"robot {mover}'s IAPF path",
+        )
+    plotting.draw_centroids(ax, poly)
+    for p, txt, off in ((cur, "$q_i$", (10, -14)), (tgt, "$q_{d_i}$", (10, 8))):
+        ax.annotate(txt, p, xytext=off, textcoords="offset points", fontsize=11)
+    ax.annotate(
+        "$c_o$", c_o, xytext=(6, -14), textcoords="offset points", fontsize=11, color="#c62828"
+    )
+    verdict = "feasible" if dec.feasible else "infeasible"
+    _map_axes(
+        ax,
+        poly,
+        f"Fig. 3.{number} - keeping the object balanced ({letter}): "
+        f"robot {mover} {verdict} ({dec.case.replace('_', ' ')})",
+        margin=0.25,
+    )
+    _legend(ax)
+
+    checks = Checks()
+    s_rob = _eq_3_14(cur, prev, nxt)
+    s_tar = _eq_3_14(tgt, prev, nxt)
+    checks.add(
+        "sign_test_eq_3_14_matches_package",
+        dec.sign_rob is not None
+        and abs(s_rob - dec.sign_rob) < 1e-9
+        and abs(s_tar - dec.sign_tar) < 1e-9,
+        f"sign_rob = {s_rob:.4f}, sign_tar = {s_tar:.4f} m^2 "
+        f"(package {dec.sign_rob}, {dec.sign_tar})",
+    )
+    tri = (_in_triangle(c_o, prev, cur, tgt), _in_triangle(c_o, nxt, cur, tgt))
+    others_depth = geometry.hull_margin(c_o, others)
+    moved_ok = mv is not None and mv.reached and res.success and res.min_balance_margin >= 0.0
+    checks.add(
+        f"robot_{mover}_moves_with_object_balanced",
+        moved_ok,
+        f"reached {bool(mv is not None and mv.reached)}, min depth of c_o in the support polygon "
+        f"{res.min_balance_margin:.3f} m over the run",
+    )
+    info = {
+        "decision": dec.to_dict(labels),
+        "neighbours": nb_ids,
+        "s_rob": s_rob,
+        "s_tar": s_tar,
+        "in_triangles": tri,
+        "others_depth": others_depth,
+        "run": res,
+    }
+    return fig, checks, info
+
+
+def _clip_line(seg: np.ndarray, verts: np.ndarray) -> np.ndarray:
+    """The part of segment ``seg`` (2, 2) inside the CCW convex polygon ``verts``."""
+    a, b = seg
+    lo, hi = 0.0, 1.0
+    for j in range(len(verts)):
+        v, w = verts[j], verts[(j + 1) % len(verts)]
+        e = w - v
+        f0 = e[0] * (a - v)[1] - e[1] * (a - v)[0]
+        df = e[0] * (b - a)[1] - e[1] * (b - a)[0]
+        if abs(df) < 1e-15:
+            if f0 < 0:
+                return seg[:0]
+            continue
+        t = -f0 / df
+        if df > 0:
+            lo = max(lo, t)
+        else:
+            hi = min(hi, t)
+    return np.array([a + lo * (b - a), a + hi * (b - a)])
+
+
+@figure("fig_3_5", scenario="fig_3_5.toml")
+def fig_3_5(ctx: Context) -> FigureResult:
+    """Fig. 3.5: same region, c_o outside both triangles -> feasible (Sec. 3.5)."""
+    fig, checks, info = _balance_figure(ctx, "fig_3_5", "5", "a")
+    dec, res = info["decision"], info["run"]
+    checks.add(
+        "line_through_neighbours_splits_object",
+        len(info["neighbours"]) == 2,
+        f"neighbours of the mover in the support polygon: robots {info['neighbours']}",
+    )
+    checks.add(
+        "current_and_new_position_same_side",
+        info["s_rob"] * info["s_tar"] > 0,
+        f"sign_rob * sign_tar = {info['s_rob'] * info['s_tar']:.4f} > 0",
+    )
+    checks.add(
+        "c_o_outside_both_triangles",
+        not any(info["in_triangles"]),
+        "c_o in triangles (q_(i-1), q_i, q_di), (q_(i+1), q_i, q_di): "
+        f"{list(info['in_triangles'])}",
+    )
+    checks.add(
+        "package_decides_feasible_same_side",
+        dec["feasible"] and dec["case"] == "same_side",
+        f"reposition_feasible: feasible={dec['feasible']}, case={dec['case']}",
+    )
+    return FigureResult(
+        fig,
+        checks,
+        events=res.events,
+        order=list(res.executed_order),
+        travel=_travel(res),
+        scenario="fig_3_5.toml",
+        metrics={"decision": dec, "others_depth": info["others_depth"]},
+    )
+
+
+@figure("fig_3_6", scenario="fig_3_6.toml")
+def fig_3_6(ctx: Context) -> FigureResult:
+    """Fig. 3.6: different regions, but the other robots balance alone -> feasible."""
+    geometry = require("mrs_convex.geometry", "convex_hull")
+    fig, checks, info = _balance_figure(ctx, "fig_3_6", "6", "b")
+    dec, res = info["decision"], info["run"]
+    ids = list(res.robot_ids)
+    mover = int(res.planned_order[0])
+    rest = [k for k in ids if k != mover]
+    others = res.start_positions[[ids.index(k) for k in rest]]
+    hull_ids = [rest[j] for j in geometry.convex_hull(others)]
+    checks.add(
+        "current_and_new_position_different_sides",
+        info["s_rob"] * info["s_tar"] < 0,
+        f"sign_rob = {info['s_rob']:.4f}, sign_tar = {info['s_tar']:.4f} m^2",
+    )
+    failed_in = [k for k in res.failed if k in hull_ids]
+    checks.add(
+        "others_incl_failed_balance_alone",
+        info["others_depth"] > 0 and bool(failed_in),
+        f"c_o {info['others_depth']:.3f} m inside the polygon of robots {hull_ids} "
+        f"(failed robot(s) {failed_in} among its vertices)",
+    )
+    checks.add(
+        "package_decides_feasible_others_alone",
+        dec["feasible"] and dec["case"] == "others_alone",
+        f"reposition_feasible: feasible={dec['feasible']}, case={dec['case']}",
+    )
+    return FigureResult(
+        fig,
+        checks,
+        events=res.events,
+        order=list(res.executed_order),
+        travel=_travel(res),
+        scenario="fig_3_6.toml",
+        metrics={"decision": dec, "others_depth": info["others_depth"]},
+    )
