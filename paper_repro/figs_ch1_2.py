@@ -68,9 +68,9 @@ def _summary(func: object | None) -> str:
 @figure("fig_1_1")
 def fig_1_1(ctx: Context) -> FigureResult:
     """Fig. 1.1: overview of the four stages, one box per package stage function."""
-    fig, ax = new_figure(11.0, 5.2)
+    fig, ax = new_figure(11.0, 4.6)
     ax.set_xlim(0, 22)
-    ax.set_ylim(0, 10)
+    ax.set_ylim(0.4, 8.9)
     ax.axis("off")
     checks = Checks()
     funcs = [_resolve(t) for *_, t in STAGES]
