@@ -115,6 +115,7 @@ def draw_robots(
     label: str | None = "robot",
     fontsize: float = 8,
     prefix: str = "",
+    zorder: float = 5,
 ) -> None:
     """Robots as discs of radius ``radius`` numbered with their thesis numbers.
 
@@ -136,7 +137,7 @@ def draw_robots(
                 fc=COLORS["failed"] if bad else COLORS["robot"],
                 ec="black",
                 lw=0.8,
-                zorder=5,
+                zorder=zorder,
                 label=lab,
             )
         )
@@ -147,7 +148,7 @@ def draw_robots(
             va="center",
             fontsize=fontsize,
             color="white" if bad else "black",
-            zorder=6,
+            zorder=zorder + 1,
             fontweight="bold",
         )
 

@@ -104,11 +104,13 @@ def fig_3_1(ctx: Context) -> FigureResult:
     )
     env = [i for i, lab in enumerate(labels) if not lab.startswith("robot ")]
     draw_obstacles(ax, obs[env], [labels[i] for i in env], rho_o=par.rho_o)
-    draw_robots(ax, q_all, range(1, len(q_all) + 1), failed=sc.failed, radius=sc.formation.r)
+    draw_robots(
+        ax, q_all, range(1, len(q_all) + 1), failed=sc.failed, radius=sc.formation.r, zorder=9
+    )
     ax.plot(*goal, "*", ms=13, color="tab:green", label=f"target of robot {mover}")
     ax.plot(*c_o, "x", ms=10, mew=2, color="black", label="$c_o$")
     scale = 0.85 / max(mags.values())  # m per (m/s)
-    min_len = 0.16
+    min_len = 0.28
     for key, (vec, lab) in comps.items():
         length = mags[key] * scale
         shown = vec * scale if length >= min_len else _unit(vec) * min_len
@@ -122,9 +124,9 @@ def fig_3_1(ctx: Context) -> FigureResult:
         lw=2.6,
         label=rf"resultant $F$ (Eq. 3.11): {np.linalg.norm(total):.2f} m/s",
     )
-    box = np.vstack([q_all, q + total * scale, obs[env], c_o[None], goal[None]])
-    ax.set_xlim(box[:, 0].min() - 0.45, box[:, 0].max() + 0.45)
-    ax.set_ylim(box[:, 1].min() - 0.45, box[:, 1].max() + 0.45)
+    box = np.vstack([poly.vertices, q + total * scale, obs[env]])
+    ax.set_xlim(box[:, 0].min() - 0.15, box[:, 0].max() + 0.15)
+    ax.set_ylim(box[:, 1].min() - 0.15, box[:, 1].max() + 0.15)
     finish_axes(ax, f"(a) forces on robot {mover} (arrows {scale:.3f} m per m/s)")
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), fontsize=7.5, ncol=2)
 
