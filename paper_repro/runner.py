@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .context import SCENARIOS_DIR, Context
+from .context import Context
 from .registry import REPORTED_EVENT_KINDS, FigureResult, FigureSpec, NotBuilt, all_specs
 
 __all__ = ["RunSummary", "event_dict", "run_figures", "write_atomic"]
@@ -334,8 +334,3 @@ def render_report(entries: dict[str, dict[str, Any]], summary: RunSummary) -> st
             lines.append(f"| `{name}` | {_mark(ok)} | {detail} |")
         lines.append("")
     return "\n".join(lines)
-
-
-def scenario_files() -> list[Path]:
-    """The scenario files shipped with the reproduction."""
-    return sorted(SCENARIOS_DIR.glob("*.toml"))
