@@ -116,7 +116,7 @@ def _fail(key: str, value: Any, expected: str) -> ScenarioError:
 def _table(data: Mapping[str, Any], key: str, allowed: tuple[str, ...] | set[str]) -> None:
     if not isinstance(data, dict):
         raise _fail(key, data, "a table")
-    unknown = sorted(set(data) - set(allowed))
+    unknown = sorted(str(k) for k in set(data) - set(allowed))
     if unknown:
         name = f"{key}.{unknown[0]}" if key else unknown[0]
         raise ScenarioError(
@@ -314,7 +314,7 @@ class Scenario:
         if not isinstance(description, str):
             raise _fail("description", description, "a string")
         kind = data.get("kind", "mission")
-        if kind not in SCENARIO_KINDS:
+        if not isinstance(kind, str) or kind not in SCENARIO_KINDS:
             raise _fail("kind", kind, f"one of {', '.join(repr(k) for k in SCENARIO_KINDS)}")
 
         # object
