@@ -58,7 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.list:
         for spec in all_specs():
             where = spec.module or "no builder registered"
-            print(f"{spec.key:16s} {where:28s} {spec.title}")
+            group = f"[group {spec.group}]" if spec.group else ""
+            print(f"{spec.key:16s} {where:28s} {spec.scenario or '-':18s} {group} {spec.title}")
         return 0
     try:
         specs = resolve_names(args.only) if args.only else all_specs()
