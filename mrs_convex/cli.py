@@ -17,6 +17,8 @@ Subcommands
     Optimal formation (thesis Eq. 2.12, or Eq. 3.2 with ``--faulty``).
 ``bench formation|safety|all``
     Backend comparison (see :mod:`mrs_convex.bench`).
+``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off]``
+    Run a scenario file (mission or one stage): log, figures, GIF, summary.
 """
 
 from __future__ import annotations
