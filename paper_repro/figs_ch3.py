@@ -686,3 +686,570 @@ def fig_3_6(ctx: Context) -> FigureResult:
         scenario="fig_3_6.toml",
         metrics={"decision": dec, "others_depth": info["others_depth"]},
     )
+
+
+# -- Fig. 3.8, 3.11, 3.12: the reconfigurations --------------------------------------------
+
+
+def _reconf_map(run: Any, title: str, *, figsize: tuple[float, float] = (9.0, 7.0)) -> Any:
+    """The package's reconfiguration figure of ``run`` (failed robots black, ranges, paths)."""
+    plotting = require("mrs_convex.plotting", "reconfiguration_figure")
+    sc = run.scenario
+    fig = plotting.reconfiguration_figure(
+        run.result,
+        run.polygon,
+        obstacles=run.obstacles,
+        rho_o=sc.reposition.rho_o,
+        r=sc.formation.r,
+        title=title,
+        figsize=figsize,
+    )
+    ax = fig.axes[0]
+    res = run.result
+    ids = list(res.robot_ids)
+    for k in res.survivors:
+        ax.annotate(
+            str(k),
+            res.start_positions[ids.index(k)],
+            ha="center",
+            va="center",
+            fontsize=7,
+            color="0.35",
+            zorder=6,
+        )
+    return fig
+
+
+def _balanced_throughout(res: Any, step: int = 10) -> float:
+    """Min depth of c_o in the support polygon, recomputed from the logged paths, m."""
+    geometry = require("mrs_convex.geometry", "hull_margin")
+    ids = list(res.robot_ids)
+    current = {k: res.start_positions[ids.index(k)].copy() for k in ids}
+    c_o = res.polygon.centroid
+    worst = geometry.hull_margin(c_o, np.array(list(current.values())))
+    for k in res.executed_order:
+        mv = res.moves[k]
+        others = np.array([current[j] for j in ids if j != k])
+        for p in mv.path[::step]:
+            worst = min(worst, geometry.hull_margin(c_o, np.vstack([others, p])))
+        worst = min(worst, geometry.hull_margin(c_o, np.vstack([others, mv.path[-1]])))
+        current[k] = mv.path[-1].copy()
+    return float(worst)
+
+
+def _inside_throughout(res: Any) -> float:
+    """Min inward distance of any moving robot to the object boundary, from the paths, m."""
+    return float(
+        min(np.min(res.polygon.boundary_distance(mv.path)) for mv in res.moves.values())
+        if res.moves
+        else np.inf
+    )
+
+
+def _common_reconf_checks(checks: Checks, ctx: Context, key: str, run: Any) -> None:
+    res = run.result
+    base = BASE_FORMATION[key]
+    form = formation_run(ctx, base)
+    q0 = np.asarray(form.formation.positions, dtype=float)
+    same = res.start_positions.shape == q0.shape and np.allclose(res.start_positions, q0)
+    checks.add(
+        f"starts_from_{base}_formation",
+        same,
+        f"start = the {q0.shape[0]}-robot optimal formation of {base} (same object)",
+    )
+    checks.add(
+        "all_survivors_reach_targets",
+        res.success and all(res.moves[k].reached for k in res.survivors if k in res.moves),
+        f"success={res.success}, failure={res.failure}",
+    )
+    depth = _balanced_throughout(res)
+    checks.add(
+        "object_balanced_throughout",
+        res.min_balance_margin >= 0.0 and depth >= 0.0,
+        f"min depth of c_o in the support polygon {res.min_balance_margin:.3f} m "
+        f"(recomputed from the paths {depth:.3f} m)",
+    )
+
+
+@figure("fig_3_12", scenario="fig_3_12.toml")
+def fig_3_12(ctx: Context) -> FigureResult:
+    """Fig. 3.12: robot 2 of Fig. 2.6's formation fails; queue 1-3-4 runs as 3-4-1."""
+    from matplotlib.patches import Polygon
+
+    run = reconfiguration_run(ctx, "fig_3_12")
+    sc, res = run.scenario, run.result
+    ids = list(res.robot_ids)
+    q0 = res.start_positions
+    c_o = res.polygon.centroid
+    explicit = sc.targets is not None
+    title = "Fig. 3.12 - reconfiguration of the 3 survivors of Fig. 2.6 (robot 2 failed)"
+    if explicit:
+        title += "\nexplicit targets (a feasible point of Eq. 3.2)"
+    title += f"; order {'-'.join(map(str, res.executed_order))}"
+    fig = _reconf_map(run, title, figsize=(9.0, 6.4))
+    ax = fig.axes[0]
+    q1, q4, t1 = q0[ids.index(1)], q0[ids.index(4)], res.targets[1]
+    ax.add_patch(
+        Polygon(
+            np.array([q4, q1, t1]),
+            closed=True,
+            fc="#f8bbd0",
+            ec="#ad1457",
+            lw=1.2,
+            alpha=0.5,
+            zorder=1.5,
+            label="triangle (robot 4, $q_1$, $q_{d_1}$): robot 1 deferred",
+        )
+    )
+    for k in res.survivors:
+        ax.annotate(
+            f"target {k}",
+            res.targets[k],
+            xytext=(8, -12),
+            textcoords="offset points",
+            fontsize=8,
+            color="0.25",
+        )
+    _legend(ax)
+
+    checks = Checks()
+    _common_reconf_checks(checks, ctx, "fig_3_12", run)
+    checks.add("robot_2_failed", tuple(res.failed) == (2,), f"failed {list(res.failed)}")
+    checks.add(
+        "queue_1_3_4", tuple(res.planned_order) == (1, 3, 4), f"queue {list(res.planned_order)}"
+    )
+    deferred = res.events_of("deferred")
+    first_move = min((mv.t_start for mv in res.moves.values()), default=np.inf)
+    d1 = deferred[0] if deferred else None
+    checks.add(
+        "robot_1_infeasible_first",
+        d1 is not None
+        and d1.robot == 1
+        and d1.t <= first_move
+        and d1.detail.get("case") == "triangle"
+        and "robot 4" in d1.by,
+        "first deferral: "
+        + ("none" if d1 is None else f"robot {d1.robot} ({d1.detail.get('case')}, by {d1.by})"),
+    )
+    tri = _in_triangle(c_o, q4, q1, t1)
+    checks.add(
+        "c_o_inside_triangle_robot_4_q1_target1",
+        tri,
+        f"c_o {np.round(c_o, 4).tolist()} in triangle q4 {np.round(q4, 3).tolist()}, "
+        f"q1 {np.round(q1, 3).tolist()}, q_d1 {np.round(t1, 3).tolist()}: {tri}",
+    )
+    q2 = q0[ids.index(2)]
+    s_rob, s_tar = _eq_3_14(q1, q4, q2), _eq_3_14(t1, q4, q2)
+    checks.add(
+        "robot_1_current_and_target_same_side",
+        s_rob * s_tar > 0,
+        f"Eq. 3.14 w.r.t. the line through robots 4 and 2: {s_rob:.4f}, {s_tar:.4f} m^2",
+    )
+    checks.add(
+        "executed_order_3_4_1",
+        tuple(res.executed_order) == (3, 4, 1),
+        f"order {list(res.executed_order)}",
+    )
+    if explicit:
+        tg = np.array([res.targets[k] for k in res.survivors])
+        fpar = sc.formation
+        inside = float(np.min(res.polygon.boundary_distance(tg)))
+        dd = np.linalg.norm(tg[:, None] - tg[None], axis=-1)
+        pair = float(np.min(dd[np.triu_indices(len(tg), 1)]))
+        to_f = float(np.min(np.linalg.norm(tg - q2, axis=1)))
+        gap = float(np.linalg.norm(tg.mean(axis=0) - c_o))
+        checks.add(
+            "explicit_targets_feasible_for_eq_3_2",
+            inside >= fpar.margin - 1e-9 and pair >= fpar.d_r and to_f >= fpar.d_r and gap < 1e-4,
+            f"boundary margin {inside:.3f} m, pairwise {pair:.3f} m, to robot 2 {to_f:.3f} m "
+            f"(d_r = {fpar.d_r}), |c_r - c_o| = {gap:.1e} m",
+        )
+    return FigureResult(
+        fig,
+        checks,
+        events=res.events,
+        order=list(res.executed_order),
+        travel=_travel(res),
+        scenario="fig_3_12.toml",
+        metrics={
+            "targets": {k: v for k, v in res.targets.items()},
+            "targets_explicit": explicit,
+            "min_balance_margin": res.min_balance_margin,
+            "deferral": None if d1 is None else d1.detail,
+        },
+    )
+
+
+def _mark_traps(ax: Any, res: Any) -> None:
+    """Circle every local-minimum point and say who trapped whom."""
+    first = True
+    for e in res.events_of("local_minimum"):
+        p = np.asarray(e.detail["position"], dtype=float)
+        ax.plot(
+            *p,
+            marker="o",
+            ms=13,
+            mfc="none",
+            mec="#c62828",
+            mew=1.8,
+            ls="none",
+            zorder=9,
+            label="local minimum" if first else None,
+        )
+        first = False
+        ax.annotate(
+            f"robot {e.robot} trapped\nby {', '.join(e.by)}",
+            p,
+            xytext=(12, -22),
+            textcoords="offset points",
+            fontsize=8,
+            color="#c62828",
+            zorder=9,
+            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
+        )
+
+
+def _eq_3_2_point(res: Any, fpar: Any) -> tuple[bool, str]:
+    """Whether the new spots satisfy the constraints of Eq. 3.2 (recomputed here)."""
+    spots = np.asarray(res.spots, dtype=float)
+    ids = list(res.robot_ids)
+    failed = np.array([res.start_positions[ids.index(k)] for k in res.failed]).reshape(-1, 2)
+    inside = float(np.min(res.polygon.boundary_distance(spots)))
+    dd = np.linalg.norm(spots[:, None] - spots[None], axis=-1)
+    pair = float(np.min(dd[np.triu_indices(len(spots), 1)]))
+    to_f = float(np.min(np.linalg.norm(spots[:, None] - failed[None], axis=-1)))
+    gap = float(np.linalg.norm(spots.mean(axis=0) - res.polygon.centroid))
+    ok = inside >= fpar.margin - 1e-6 and pair >= fpar.d_r - 1e-6 and to_f >= fpar.d_r - 1e-6
+    ok = ok and gap < 1e-6
+    return ok, (
+        f"{len(spots)} spots: boundary margin {inside:.3f} m, pairwise {pair:.3f} m, to failed "
+        f"{to_f:.3f} m (d_r = {fpar.d_r}), |c_r - c_o| = {gap:.1e} m"
+    )
+
+
+def _hungarian_is_optimal(res: Any) -> tuple[bool, str]:
+    """The assignment's total distance vs every permutation (Eq. 3.3-3.4, brute force)."""
+    import itertools
+
+    ids = list(res.robot_ids)
+    cur = np.array([res.start_positions[ids.index(k)] for k in res.survivors])
+    spots = np.asarray(res.spots, dtype=float)
+    cost = np.linalg.norm(cur[:, None] - spots[None], axis=-1)
+    best = min(
+        float(sum(cost[i, p[i]] for i in range(len(p))))
+        for p in itertools.permutations(range(len(spots)))
+    )
+    total = float(sum(np.linalg.norm(res.targets[k] - cur[i]) for i, k in enumerate(res.survivors)))
+    return abs(total - best) < 1e-9, f"assigned total {total:.4f} m, best permutation {best:.4f} m"
+
+
+def _trap_story(res: Any, robot: int) -> dict[str, Any]:
+    """The events of one robot's escape, in order."""
+    kinds = [e.kind for e in res.events if e.robot == robot]
+    return {
+        "kinds": kinds,
+        "lm": res.events_of("local_minimum", robot),
+        "tt": res.events_of("temporary_target", robot),
+        "esc": res.events_of("escaped", robot),
+        "reached": bool(res.events_of("reached", robot)),
+    }
+
+
+@figure("fig_3_8", scenario="fig_3_8.toml")
+def fig_3_8(ctx: Context) -> FigureResult:
+    """Fig. 3.8: the six survivors of Fig. 2.4's formation reconfigure around A, B, C."""
+    run = reconfiguration_run(ctx, "fig_3_8")
+    sc, res = run.scenario, run.result
+    par = sc.reposition
+    title = (
+        "Fig. 3.8 - reconfiguration of the 6 survivors of Fig. 2.4's formation\n"
+        f"robots {', '.join(map(str, res.failed))} failed; "
+        f"order {'-'.join(map(str, res.executed_order))}"
+    )
+    fig = _reconf_map(run, title, figsize=(9.6, 7.4))
+    ax = fig.axes[0]
+    _mark_traps(ax, res)
+    _legend(ax)
+
+    checks = Checks()
+    _common_reconf_checks(checks, ctx, "fig_3_8", run)
+    ids = list(res.robot_ids)
+    still = all(
+        np.allclose(res.final_positions[ids.index(k)], res.start_positions[ids.index(k)])
+        for k in res.failed
+    )
+    checks.add(
+        "robots_1_3_5_6_8_10_fail_and_stay",
+        tuple(res.failed) == (1, 3, 5, 6, 8, 10) and still,
+        f"failed {list(res.failed)}, static supports: {still}",
+    )
+    env = _env(run)
+    sizes = {o.label: o.radius for o in env}
+    checks.add(
+        "obstacles_A_B_C_robot_size",
+        sorted(sizes) == ["A", "B", "C"] and all(v == sc.formation.r for v in sizes.values()),
+        f"radii {sizes} (robot radius r = {sc.formation.r} m)",
+    )
+    ok, detail = _eq_3_2_point(res, sc.formation)
+    checks.add(
+        "six_survivors_new_optimal_formation",
+        ok and len(res.survivors) == 6 and res.formation.get("status") == "optimal",
+        detail + f"; solver status {res.formation.get('status')}",
+    )
+    ok, detail = _hungarian_is_optimal(res)
+    checks.add("hungarian_assignment_minimal", ok, detail)
+    tr = _travel(res)
+    checks.add(
+        "robots_7_12_travel_below_5cm",
+        tr.get(7, 1.0) < 0.05 and tr.get(12, 1.0) < 0.05,
+        f"travel 7: {tr.get(7, float('nan')):.3f} m, 12: {tr.get(12, float('nan')):.3f} m",
+    )
+    direct = {k: _trap_story(res, k) for k in (2, 9)}
+    checks.add(
+        "robots_2_9_reach_without_local_minimum",
+        all(s["reached"] and not s["lm"] for s in direct.values())
+        and tr.get(2, 0) > 0.05
+        and tr.get(9, 0) > 0.05,
+        "; ".join(
+            f"robot {k}: reached {s['reached']}, local minima {len(s['lm'])}, travel "
+            f"{tr.get(k, float('nan')):.2f} m"
+            for k, s in direct.items()
+        ),
+    )
+    s4 = _trap_story(res, 4)
+    c = next((o for o in env if o.label == "C"), None)
+    off = np.inf
+    if s4["lm"] and c is not None:
+        p = np.asarray(s4["lm"][0].detail["position"])
+        _, off = _segment_offset(c.position, p, res.targets[4])
+    checks.add(
+        "robot_4_trapped_by_C_alone",
+        bool(s4["lm"]) and tuple(s4["lm"][0].by) == ("C",) and off < 1e-3,
+        f"local minima by {[list(e.by) for e in s4['lm']]}; C {off:.1e} m off the line "
+        "from the trap to the target (as Fig. 3.2)",
+    )
+    checks.add(
+        "robot_4_escapes_via_temporary_target",
+        s4["kinds"][:4] == ["local_minimum", "temporary_target", "escaped", "reached"]
+        or (s4["tt"] and s4["esc"] and s4["reached"]),
+        f"robot 4 events {s4['kinds']}",
+    )
+    s11 = _trap_story(res, 11)
+    checks.add(
+        "robot_11_trapped_by_A_and_B",
+        bool(s11["lm"]) and {"A", "B"} <= set(s11["lm"][0].by),
+        f"local minima by {[list(e.by) for e in s11['lm']]} (as Fig. 3.3)",
+    )
+    checks.add(
+        "robot_11_escapes_and_reaches",
+        bool(s11["tt"]) and bool(s11["esc"]) and s11["reached"],
+        f"robot 11 events {s11['kinds']}",
+    )
+    checks.add(
+        "no_collision_no_robot_leaves_object",
+        res.min_clearance >= par.rho_c and res.min_boundary_margin >= 0.0,
+        f"min clearance {res.min_clearance:.3f} m (rho_c = {par.rho_c}), min boundary margin "
+        f"{res.min_boundary_margin:.3f} m",
+    )
+    return FigureResult(
+        fig,
+        checks,
+        events=res.events,
+        order=list(res.executed_order),
+        travel=tr,
+        scenario="fig_3_8.toml",
+        metrics={
+            "targets": {k: v for k, v in res.targets.items()},
+            "temporary_targets": {k: mv.temporary_targets for k, mv in res.moves.items()},
+            "min_clearance": res.min_clearance,
+            "min_boundary_margin": res.min_boundary_margin,
+            "min_balance_margin": res.min_balance_margin,
+        },
+    )
+
+
+# -- Fig. 3.9 / 3.10: the resultant force with the points a-e ------------------------------
+
+
+def _force_points(res: Any, robot: int, motion: Any) -> dict[str, Any]:
+    """Samples b, c, d, e of the text on robot's |F| series (from its events)."""
+    mv = res.moves[robot]
+    mag = mv.force_magnitude
+    lm = _first(res, "local_minimum", robot)
+    esc = _first(res, "escaped", robot)
+    pts: dict[str, Any] = {"mv": mv, "mag": mag}
+    if lm is None or esc is None:
+        return pts
+    kb = _index(mv, lm.t)
+    ke = _index(mv, esc.t)
+    pts.update(b=kb, c=kb + 1, d=ke - 1, e=ke, end=len(mag) - 1, lm=lm, esc=esc)
+    return pts
+
+
+def _force_figure(
+    run: Any, robot: int, number: str, points: dict[str, Any], extra: dict[str, int]
+) -> Any:
+    plotting = require("mrs_convex.plotting", "draw_force_magnitude")
+    res = run.result
+    mv, mag = points["mv"], points["mag"]
+    fig, ax = plotting.new_figure(figsize=(8.6, 4.8))
+    evs = [e for e in res.events if e.robot == robot]
+    plotting.draw_force_magnitude(ax, mv.times, mag, events=evs, log=True, label=f"robot {robot}")
+    marks = {**extra, **{k: points[k] for k in ("b", "c", "d", "e") if k in points}}
+    for name, k in sorted(marks.items()):
+        ax.annotate(
+            name,
+            (mv.times[k], mag[k]),
+            xytext={"a": (12, -6), "b": (0, -16), "d": (-12, -4)}.get(name, (0, 12)),
+            textcoords="offset points",
+            ha="center",
+            fontsize=12,
+            fontweight="bold",
+            color="#6a1b9a",
+        )
+        ax.plot(mv.times[k], mag[k], "o", ms=4, color="#6a1b9a", zorder=6)
+    ax.axhline(run.scenario.motion.force_tol, color="#c62828", ls=":", lw=1.0)
+    ax.set_title(
+        f"Fig. 3.{number} - the resultant control force on robot {robot} (log scale)", fontsize=10
+    )
+    _legend(ax, loc="upper right", bbox_to_anchor=(1.0, 1.0))
+    return fig
+
+
+def _escape_checks(checks: Checks, run: Any, robot: int, pts: dict[str, Any]) -> None:
+    """Points b-e and the final decay, shared by Fig. 3.9 and 3.10."""
+    tol = run.scenario.motion.force_tol
+    if "b" not in pts:
+        checks.add(f"robot_{robot}_trap_and_escape_recorded", False, "no local minimum/escape")
+        return
+    mag, mv = pts["mag"], pts["mv"]
+    b, c, d, e, end = (float(mag[pts[k]]) for k in ("b", "c", "d", "e", "end"))
+    checks.add(
+        "b_force_near_zero_at_trap",
+        b < tol,
+        f"|F|_b = {b:.4f} m/s < force_tol = {tol} at t = {mv.times[pts['b']]:.3f} s "
+        f"(trapped by {', '.join(pts['lm'].by)})",
+    )
+    tt_point = np.asarray(mv.temporary_targets[0]["point"]) if mv.temporary_targets else None
+    on_temp = tt_point is not None and bool(np.allclose(mv.goal[pts["c"]], tt_point))
+    checks.add(
+        "c_jump_on_temporary_target",
+        on_temp and c > 10 * b,
+        f"|F|_c = {c:.3f} m/s = {c / max(b, 1e-12):.0f} x |F|_b, heading to the temporary target",
+    )
+    checks.add(
+        "d_force_falls_near_temporary_target",
+        d < c and float(np.linalg.norm(mv.path[pts["d"]] - tt_point)) < 0.1,
+        f"|F|_d = {d:.3f} m/s < |F|_c, "
+        f"{np.linalg.norm(mv.path[pts['d']] - tt_point):.3f} m from the temporary target",
+    )
+    back = bool(np.allclose(mv.goal[pts["e"]], mv.target))
+    checks.add(
+        "e_jump_on_switching_back",
+        back and e > 2 * d,
+        f"|F|_e = {e:.3f} m/s = {e / max(d, 1e-12):.1f} x |F|_d, heading to the real target again",
+    )
+    tail = mag[pts["e"] :]
+    drops = float(np.mean(np.diff(tail) <= 1e-9)) if tail.size > 1 else 0.0
+    checks.add(
+        "decay_at_target",
+        end < 0.1 * e and drops > 0.9 and res_reached(run, robot),
+        f"|F| at arrival {end:.3f} m/s ({end / max(e, 1e-12):.3f} x |F|_e); "
+        f"{100 * drops:.0f}% of the steps after e decrease",
+    )
+
+
+def res_reached(run: Any, robot: int) -> bool:
+    """Whether ``robot`` reached its final target in ``run``."""
+    return bool(run.result.events_of("reached", robot))
+
+
+@figure("fig_3_9", scenario="fig_3_8.toml")
+def fig_3_9(ctx: Context) -> FigureResult:
+    """Fig. 3.9: |F| on robot 4 of Fig. 3.8, with the points a-e of the text."""
+    run = reconfiguration_run(ctx, "fig_3_8")
+    res, par = run.result, run.scenario.reposition
+    pts = _force_points(res, 4, run.scenario.motion)
+    mv, mag = pts["mv"], pts["mag"]
+    c_obs = next(o for o in _env(run) if o.label == "C")
+    dist_c = np.linalg.norm(mv.path - c_obs.position, axis=1)
+    k_in = int(np.argmax(dist_c <= par.rho_o)) if np.any(dist_c <= par.rho_o) else len(mag) - 1
+    k_a = int(np.argmax(mag[: k_in + 1]))
+    fig = _force_figure(run, 4, "9", pts, {"a": k_a})
+    ax = fig.axes[0]
+    ax.axvline(mv.times[k_in], color="0.5", ls="--", lw=0.8)
+    ax.annotate(
+        "enters C's field",
+        (mv.times[k_in], ax.get_ylim()[1]),
+        xytext=(3, -12),
+        textcoords="offset points",
+        fontsize=8,
+        color="0.35",
+    )
+    checks = Checks()
+    checks.add(
+        "a_maximum_before_entering_C_field",
+        k_a < k_in and mag[k_a] >= par.v_max,
+        f"max |F| = {mag[k_a]:.1f} m/s at t = {mv.times[k_a]:.3f} s (command at the speed cap "
+        f"v_max = {par.v_max}); enters C's range at t = {mv.times[k_in]:.3f} s",
+    )
+    lm = pts.get("lm")
+    checks.add(
+        "b_inside_C_field",
+        lm is not None and "C" in lm.by and dist_c[pts["b"]] <= par.rho_o,
+        f"at b {dist_c[pts['b']]:.3f} m from C" if lm is not None else "no trap",
+    )
+    _escape_checks(checks, run, 4, pts)
+    return FigureResult(
+        fig,
+        checks,
+        events=[e for e in res.events if e.robot == 4],
+        scenario="fig_3_8.toml",
+        metrics={
+            k: {"t": float(mv.times[pts[k]]), "F": float(mag[pts[k]])}
+            for k in ("b", "c", "d", "e")
+            if k in pts
+        }
+        | {"a": {"t": float(mv.times[k_a]), "F": float(mag[k_a])}},
+    )
+
+
+@figure("fig_3_10", scenario="fig_3_8.toml")
+def fig_3_10(ctx: Context) -> FigureResult:
+    """Fig. 3.10: |F| on robot 11 of Fig. 3.8: fluctuating decrease to ~0, c, d, e."""
+    run = reconfiguration_run(ctx, "fig_3_8")
+    res, par = run.result, run.scenario.reposition
+    pts = _force_points(res, 11, run.scenario.motion)
+    mv, mag = pts["mv"], pts["mag"]
+    ab = np.array([o.position for o in _env(run) if o.label in ("A", "B")])
+    near = np.min(np.linalg.norm(mv.path[:, None] - ab[None], axis=-1), axis=1)
+    k_in = int(np.argmax(near <= par.rho_o)) if np.any(near <= par.rho_o) else 0
+    fig = _force_figure(run, 11, "10", pts, {})
+    checks = Checks()
+    kb = pts.get("b", len(mag) - 1)
+    seg = mag[k_in : kb + 1]
+    turns = int(np.sum(np.diff(np.sign(np.diff(seg))) != 0)) if seg.size > 2 else 0
+    checks.add(
+        "fluctuating_decrease_to_b",
+        turns >= 2 and seg.size > 2 and seg[-1] < 0.01 * seg[0],
+        f"in the fields of A/B from t = {mv.times[k_in]:.3f} s: {turns} turns of |F| on its way "
+        f"from {seg[0]:.2f} to {seg[-1]:.4f} m/s",
+    )
+    lm = pts.get("lm")
+    checks.add(
+        "b_trapped_by_A_and_B",
+        lm is not None and {"A", "B"} <= set(lm.by),
+        f"trapped by {[] if lm is None else list(lm.by)}",
+    )
+    _escape_checks(checks, run, 11, pts)
+    return FigureResult(
+        fig,
+        checks,
+        events=[e for e in res.events if e.robot == 11],
+        scenario="fig_3_8.toml",
+        metrics={
+            k: {"t": float(mv.times[pts[k]]), "F": float(mag[pts[k]])}
+            for k in ("b", "c", "d", "e")
+            if k in pts
+        },
+    )
