@@ -69,8 +69,9 @@ def default_starts(n_robots: int) -> int:
     """The quality default number of starts for ``n_robots`` robots.
 
     30 starts for n <= 20 (measured at n = 12 on 20 benchmark instances: 10 starts reach
-    >= 0.999 of the 30-start SLSQP optimum on 85 %, 20 on 95 %, 30 on 100 %, at 4-7 % of
-    SLSQP's time), then ``ceil(200 / n)`` clamped to [2, 30] (2 at n = 100, so that
+    >= 0.999 of the 30-start SLSQP optimum on 85 %, 20 on 95 %, 30 on 100 %; with 30,
+    ``mrs-convex bench formation --sizes 12 --instances 20`` gave a median 97 ms against
+    11.5 s for 30-start SLSQP), then ``ceil(200 / n)`` clamped to [2, 30] (2 at n = 100, so that
     n = 100 solves in about a second).
     """
     if n_robots <= 20:
