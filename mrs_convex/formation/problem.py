@@ -334,8 +334,9 @@ class FormationResult:
     iterations
         Iterations of the winning start (SCP steps, or SLSQP iterations).
     status
-        ``"optimal"`` (converged), ``"max_iter"`` (iteration limit, still feasible) or the
-        backend's message.
+        ``"optimal"`` (converged), ``"max_iter"`` (iteration limit, still feasible),
+        ``"backend_failed: <reason>"`` (SCP: the backend stopped answering after feasibility
+        was restored; the verified iterate is returned) or SLSQP's message.
     method
         ``"scp"`` or ``"slsqp"``.
     backend
