@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from .exceptions import InvalidInputError
+
 __all__ = ["EVENT_KINDS", "Event", "RobotId"]
 
 #: A robot's thesis number (1-based), or ``"mrs"`` for the whole system in transport.
@@ -57,7 +59,9 @@ class Event:
 
     def __post_init__(self) -> None:
         if self.kind not in EVENT_KINDS:
-            raise ValueError(f"unknown event kind {self.kind!r}; known: {sorted(EVENT_KINDS)}")
+            raise InvalidInputError(
+                f"unknown event kind {self.kind!r}; known: {sorted(EVENT_KINDS)}"
+            )
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-able form: ``{"kind", "robot", "t", "by", ...detail}``."""

@@ -104,7 +104,16 @@ class Fault:
     at_time: float | None = None
 
     def __post_init__(self) -> None:
-        robots = tuple(self.robots) if not isinstance(self.robots, int) else (self.robots,)
+        if isinstance(self.robots, int | np.integer):
+            robots: tuple[Any, ...] = (self.robots,)
+        elif isinstance(self.robots, str | bytes) or not isinstance(
+            self.robots, Sequence | np.ndarray
+        ):
+            raise InvalidInputError(
+                f"fault robots must be robot numbers >= 1 (1-based), got {self.robots!r}"
+            )
+        else:
+            robots = tuple(self.robots)
         for k in robots:
             if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
                 raise InvalidInputError(
@@ -497,6 +506,31 @@ def run_mission(
 
     if not isinstance(polygon, ConvexPolygon):
         raise InvalidInputError(f"polygon must be a ConvexPolygon, got {type(polygon).__name__}")
+    for name, value in (("waypoints", waypoints), ("faults", faults), ("obstacles", obstacles)):
+        if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+            raise InvalidInputError(f"{name} must be a sequence, got {value!r}")
+    for name, value, cls in (
+        ("motion", motion, MotionParams),
+        ("formation", formation, FormationParams),
+        ("reposition", reposition, IAPFParams),
+        ("transport_params", transport_params, IAPFParams),
+        ("safety", safety, SafetyParams),
+    ):
+        if value is not None and not isinstance(value, cls):
+            raise InvalidInputError(f"{name} must be {cls.__name__} or None, got {value!r}")
+    if progress is not None and not callable(progress):
+        raise InvalidInputError(f"progress must be a callable or None, got {progress!r}")
+    if formation_kwargs is not None and not isinstance(formation_kwargs, Mapping):
+        raise InvalidInputError(f"formation_kwargs must be a mapping, got {formation_kwargs!r}")
+    unknown = sorted(set(formation_kwargs or {}) - {"method", "backend", "starts", "seed"})
+    if unknown:
+        raise InvalidInputError(
+            f"formation_kwargs: unknown key(s) {unknown}; allowed: method, backend, starts, seed"
+        )
+    if goal_tol is not None and (
+        isinstance(goal_tol, bool) or not isinstance(goal_tol, int | float)
+    ):
+        raise InvalidInputError(f"goal_tol must be a finite number > 0 m, got {goal_tol!r}")
     wps = _as_waypoints(waypoints)
     obs = _check_obstacles(obstacles)
     motion = motion or MotionParams()
