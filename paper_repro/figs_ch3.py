@@ -1253,3 +1253,113 @@ def fig_3_10(ctx: Context) -> FigureResult:
             if k in pts
         },
     )
+
+
+@figure("fig_3_11", scenario="fig_3_11.toml")
+def fig_3_11(ctx: Context) -> FigureResult:
+    """Fig. 3.11: the four survivors of Fig. 2.5's formation; boundary field, A and B."""
+    run = reconfiguration_run(ctx, "fig_3_11")
+    sc, res = run.scenario, run.result
+    par, poly = sc.reposition, res.polygon
+    title = (
+        "Fig. 3.11 - reconfiguration of the 4 survivors of Fig. 2.5's formation\n"
+        f"robots {', '.join(map(str, res.failed))} failed; "
+        f"order {'-'.join(map(str, res.executed_order))}"
+    )
+    fig = _reconf_map(run, title, figsize=(9.2, 6.8))
+    ax = fig.axes[0]
+    _mark_traps(ax, res)
+    _legend(ax)
+
+    checks = Checks()
+    _common_reconf_checks(checks, ctx, "fig_3_11", run)
+    checks.add("robots_3_4_fail", tuple(res.failed) == (3, 4), f"failed {list(res.failed)}")
+    env = {o.label: o for o in _env(run)}
+    checks.add(
+        "obstacles_A_B_robot_size",
+        sorted(env) == ["A", "B"] and all(o.radius == sc.formation.r for o in env.values()),
+        f"radii { {k: o.radius for k, o in env.items()} } (r = {sc.formation.r} m)",
+    )
+    ok, detail = _eq_3_2_point(res, sc.formation)
+    checks.add("four_survivors_new_optimal_formation", ok and len(res.survivors) == 4, detail)
+    ok, detail = _hungarian_is_optimal(res)
+    checks.add("hungarian_assignment_minimal", ok, detail)
+    a, b = env.get("A"), env.get("B")
+    bd_a = float(poly.boundary_distance(a.position)) if a is not None else np.inf
+    checks.add(
+        "A_close_to_boundary",
+        bd_a <= 0.3,
+        f"A is {bd_a:.3f} m inside the boundary (its range rho_o = {par.rho_o} m crosses it)",
+    )
+    m6 = res.moves.get(6)
+    if m6 is not None and a is not None:
+        d6 = np.linalg.norm(m6.path - a.position, axis=1)
+        in_a = d6 <= par.rho_o
+        bd6 = m6.boundary[in_a] if in_a.any() else np.array([np.nan])
+        checks.add(
+            "robot_6_passes_A_inside_boundary_without_trap",
+            bool(in_a.any())
+            and not res.events_of("local_minimum", 6)
+            and m6.reached
+            and float(np.min(bd6)) > 0.0
+            and float(np.median(bd6)) <= par.rho_e,
+            f"closest to A {d6.min():.3f} m; in A's field {int(in_a.sum())} steps, 0 < boundary "
+            f"distance {np.min(bd6):.3f}-{np.max(bd6):.3f} m (median {np.median(bd6):.3f} m, "
+            f"edge field rho_e = {par.rho_e} m); local minima "
+            f"{len(res.events_of('local_minimum', 6))}",
+        )
+    else:
+        checks.add("robot_6_passes_A_inside_boundary_without_trap", False, "robot 6 or A missing")
+    m1 = res.moves.get(1)
+    s1 = _trap_story(res, 1)
+    if m1 is not None and b is not None:
+        d1 = np.linalg.norm(m1.path - b.position, axis=1)
+        k_in = int(np.argmax(d1 <= par.rho_o)) if np.any(d1 <= par.rho_o) else -1
+        checks.add(
+            "robot_1_in_boundary_field_when_in_B_field",
+            k_in >= 0 and m1.boundary[k_in] <= par.rho_e,
+            f"first sample in B's field t = {m1.times[k_in]:.3f} s, {m1.boundary[k_in]:.3f} m "
+            f"from the boundary (rho_e = {par.rho_e} m)",
+        )
+        lm = s1["lm"][0] if s1["lm"] else None
+        k_b = _index(m1, lm.t) if lm is not None else -1
+        checks.add(
+            "robot_1_trapped_by_B_in_boundary_field",
+            lm is not None
+            and "B" in lm.by
+            and m1.boundary[k_b] <= par.rho_e
+            and float(np.linalg.norm(m1.rep_e[k_b])) > 0,
+            "no trap"
+            if lm is None
+            else f"trapped by {list(lm.by)} ({lm.detail.get('condition')}, |F| = "
+            f"{lm.detail.get('force', float('nan')):.3f} m/s) {m1.boundary[k_b]:.3f} m from the "
+            f"boundary, |F_rep,e| = {np.linalg.norm(m1.rep_e[k_b]):.3f} m/s",
+        )
+    else:
+        checks.add("robot_1_in_boundary_field_when_in_B_field", False, "robot 1 or B missing")
+        checks.add("robot_1_trapped_by_B_in_boundary_field", False, "robot 1 or B missing")
+    checks.add(
+        "robot_1_escapes_via_temporary_target",
+        bool(s1["tt"]) and bool(s1["esc"]) and s1["reached"],
+        f"robot 1 events {s1['kinds']}",
+    )
+    inside = _inside_throughout(res)
+    checks.add(
+        "no_robot_leaves_object",
+        inside >= 0.0 and res.min_boundary_margin >= 0.0,
+        f"min inward distance to the boundary along every path {inside:.3f} m",
+    )
+    return FigureResult(
+        fig,
+        checks,
+        events=res.events,
+        order=list(res.executed_order),
+        travel=_travel(res),
+        scenario="fig_3_11.toml",
+        metrics={
+            "targets": {k: v for k, v in res.targets.items()},
+            "temporary_targets": {k: mv.temporary_targets for k, mv in res.moves.items()},
+            "min_boundary_margin": res.min_boundary_margin,
+            "min_balance_margin": res.min_balance_margin,
+        },
+    )
