@@ -19,8 +19,8 @@ Methods and backends
 Starts
 ------
 ``starts=None`` is the *quality* default, :func:`default_starts` (n): 30 starts up to
-20 robots, fewer for large teams (2 at n = 100) so that n = 100 solves in about a
-second. ``starts=k`` runs exactly ``k`` starts. The start set is deterministic
+20 robots, fewer for large teams (12 at n = 50, 2 at n = 100) so that n = 100 solves in
+about a second. ``starts=k`` runs exactly ``k`` starts. The start set is deterministic
 (:func:`~.problem.structured_starts`: scaled/rotated copies of the object's shape and of
 a circle about c_o, nested rings, then random formations from ``seed``); with
 ``initial=``, the given positions are start 0 (labelled ``"initial"``). The result's
@@ -71,12 +71,16 @@ def default_starts(n_robots: int) -> int:
     30 starts for n <= 20 (measured at n = 12 on 20 benchmark instances: 10 starts reach
     >= 0.999 of the 30-start SLSQP optimum on 85 %, 20 on 95 %, 30 on 100 %; with 30,
     ``mrs-convex bench formation --sizes 12 --instances 20`` gave a median 97 ms against
-    11.5 s for 30-start SLSQP), then ``ceil(200 / n)`` clamped to [2, 30] (2 at n = 100, so that
-    n = 100 solves in about a second).
+    11.5 s for 30-start SLSQP), ``ceil(600 / n)`` up to 60 robots (12 at n = 50: with
+    4 starts the bench reached >= 0.999 of the best on only 60 % of instances), then
+    ``max(2, ceil(200 / n))`` (2 at n = 100, median 0.77 s in the bench, so that
+    n = 100 stays within 2 s).
     """
     if n_robots <= 20:
         return 30
-    return int(min(30, max(2, math.ceil(200 / n_robots))))
+    if n_robots <= 60:
+        return math.ceil(600 / n_robots)
+    return max(2, math.ceil(200 / n_robots))
 
 
 def solve_formation(
