@@ -14,7 +14,10 @@ Every figure runs its ``scenarios/fig_3_*.toml`` through :func:`mrs_convex.scena
 The reconfiguration runs are shared with chapter 4 (Fig. 4.2, 4.4, 4.5 start from their
 final positions): :func:`reconfiguration_run` memoises them as ``"run:fig_3_8"``,
 ``"run:fig_3_11"`` and ``"run:fig_3_12"`` (a :class:`mrs_convex.scenario.ScenarioRun`
-whose ``result`` is the ``ReconfigurationResult``).
+whose ``result`` is the ``ReconfigurationResult``). They start from the memoised
+formations of Fig. 2.4-2.6, so each figure is in the group of its chapter-2 figure
+(``group="fig_2_4"``, ...): a parallel run builds them in one worker and solves each
+formation once.
 """
 
 from __future__ import annotations
@@ -354,10 +357,8 @@ def fig_3_3(ctx: Context) -> FigureResult:
     env = m["env"]
     checks = Checks()
     offs = [_segment_offset(o.position, start, m["target"]) for o in env]
-    sides = [
-        np.sign(np.cross(m["target"] - start, o.position - start))  # type: ignore[arg-type]
-        for o in env
-    ]
+    d = m["target"] - start
+    sides = [np.sign(d[0] * (o.position - start)[1] - d[1] * (o.position - start)[0]) for o in env]
     checks.add(
         "two_obstacles_beside_the_path",
         len(env) == 2
@@ -771,7 +772,7 @@ def _common_reconf_checks(checks: Checks, ctx: Context, key: str, run: Any) -> N
     )
 
 
-@figure("fig_3_12", scenario="fig_3_12.toml")
+@figure("fig_3_12", scenario="fig_3_12.toml", group="fig_2_6")
 def fig_3_12(ctx: Context) -> FigureResult:
     """Fig. 3.12: robot 2 of Fig. 2.6's formation fails; queue 1-3-4 runs as 3-4-1."""
     from matplotlib.patches import Polygon
@@ -955,7 +956,7 @@ def _trap_story(res: Any, robot: int) -> dict[str, Any]:
     }
 
 
-@figure("fig_3_8", scenario="fig_3_8.toml")
+@figure("fig_3_8", scenario="fig_3_8.toml", group="fig_2_4")
 def fig_3_8(ctx: Context) -> FigureResult:
     """Fig. 3.8: the six survivors of Fig. 2.4's formation reconfigure around A, B, C."""
     run = reconfiguration_run(ctx, "fig_3_8")
@@ -1164,7 +1165,7 @@ def res_reached(run: Any, robot: int) -> bool:
     return bool(run.result.events_of("reached", robot))
 
 
-@figure("fig_3_9", scenario="fig_3_8.toml")
+@figure("fig_3_9", scenario="fig_3_8.toml", group="fig_2_4")
 def fig_3_9(ctx: Context) -> FigureResult:
     """Fig. 3.9: |F| on robot 4 of Fig. 3.8, with the points a-e of the text."""
     run = reconfiguration_run(ctx, "fig_3_8")
@@ -1214,7 +1215,7 @@ def fig_3_9(ctx: Context) -> FigureResult:
     )
 
 
-@figure("fig_3_10", scenario="fig_3_8.toml")
+@figure("fig_3_10", scenario="fig_3_8.toml", group="fig_2_4")
 def fig_3_10(ctx: Context) -> FigureResult:
     """Fig. 3.10: |F| on robot 11 of Fig. 3.8: fluctuating decrease to ~0, c, d, e."""
     run = reconfiguration_run(ctx, "fig_3_8")
@@ -1255,7 +1256,7 @@ def fig_3_10(ctx: Context) -> FigureResult:
     )
 
 
-@figure("fig_3_11", scenario="fig_3_11.toml")
+@figure("fig_3_11", scenario="fig_3_11.toml", group="fig_2_5")
 def fig_3_11(ctx: Context) -> FigureResult:
     """Fig. 3.11: the four survivors of Fig. 2.5's formation; boundary field, A and B."""
     run = reconfiguration_run(ctx, "fig_3_11")
