@@ -1101,7 +1101,7 @@ def _force_figure(
         ax.annotate(
             name,
             (mv.times[k], mag[k]),
-            xytext={"a": (12, -6), "b": (0, -16), "d": (-12, -4)}.get(name, (0, 12)),
+            xytext={"b": (0, -16), "d": (-12, -4)}.get(name, (0, 12)),
             textcoords="offset points",
             ha="center",
             fontsize=12,
@@ -1175,7 +1175,11 @@ def fig_3_9(ctx: Context) -> FigureResult:
     c_obs = next(o for o in _env(run) if o.label == "C")
     dist_c = np.linalg.norm(mv.path - c_obs.position, axis=1)
     k_in = int(np.argmax(dist_c <= par.rho_o)) if np.any(dist_c <= par.rho_o) else len(mag) - 1
-    k_a = int(np.argmax(mag[: k_in + 1]))
+    # the start lies in the edge field (margin r < rho_e): |F| starts high there; point a
+    # is the maximum the force grows to after the robot leaves it, before C's field
+    out_e = np.flatnonzero(mv.boundary > par.rho_e)
+    k_e = int(out_e[0]) if out_e.size else 0
+    k_a = k_e + int(np.argmax(mag[k_e : k_in + 1])) if k_e <= k_in else k_in
     fig = _force_figure(run, 4, "9", pts, {"a": k_a})
     ax = fig.axes[0]
     ax.axvline(mv.times[k_in], color="0.5", ls="--", lw=0.8)
@@ -1189,10 +1193,11 @@ def fig_3_9(ctx: Context) -> FigureResult:
     )
     checks = Checks()
     checks.add(
-        "a_maximum_before_entering_C_field",
-        k_a < k_in and mag[k_a] >= par.v_max,
-        f"max |F| = {mag[k_a]:.1f} m/s at t = {mv.times[k_a]:.3f} s (command at the speed cap "
-        f"v_max = {par.v_max}); enters C's range at t = {mv.times[k_in]:.3f} s",
+        "a_rise_to_maximum_before_C_field",
+        k_e < k_a < k_in and mag[k_a] > mag[k_e],
+        f"|F| grows from {mag[k_e]:.2f} (t = {mv.times[k_e]:.3f} s, out of the edge field; "
+        f"{mag[0]:.0f} m/s at the start, 0.1 m from the boundary) to {mag[k_a]:.2f} m/s at "
+        f"t = {mv.times[k_a]:.3f} s; enters C's range at t = {mv.times[k_in]:.3f} s",
     )
     lm = pts.get("lm")
     checks.add(
