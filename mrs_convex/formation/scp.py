@@ -108,30 +108,36 @@ _BACKOFF = {"osqp": 1e-8, "scs": 1e-8}
 
 
 # -- backend naming ------------------------------------------------------------------------
-def available_backends() -> dict[str, list[str]]:
-    """Installed subproblem backends: ``{"qpsolvers": [...], "cvxpy": [...]}``."""
-    out: dict[str, list[str]] = {"qpsolvers": [], "cvxpy": []}
+@functools.cache
+def _qpsolvers_backends() -> tuple[str, ...]:
     try:
         import qpsolvers
-
-        out["qpsolvers"] = sorted(qpsolvers.available_solvers)
     except ImportError:  # pragma: no cover - qpsolvers is a dependency
-        pass
+        return ()
+    return tuple(sorted(qpsolvers.available_solvers))
+
+
+@functools.cache
+def _cvxpy_backends() -> tuple[str, ...]:
+    # Importing cvxpy costs about a second: done only when a cvxpy backend is asked for.
     try:
         import cvxpy as cp
-
-        qp_capable = {"CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP", "MOSEK",
-                      "GUROBI", "CPLEX", "XPRESS", "CVXOPT", "QOCO"}  # fmt: skip
-        out["cvxpy"] = sorted(s for s in cp.installed_solvers() if s in qp_capable)
     except ImportError:  # pragma: no cover - cvxpy is a dependency
-        pass
-    return out
+        return ()
+    qp_capable = {"CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP", "MOSEK",
+                  "GUROBI", "CPLEX", "XPRESS", "CVXOPT", "QOCO"}  # fmt: skip
+    return tuple(sorted(s for s in cp.installed_solvers() if s in qp_capable))
+
+
+def available_backends() -> dict[str, list[str]]:
+    """Installed subproblem backends: ``{"qpsolvers": [...], "cvxpy": [...]}``."""
+    return {"qpsolvers": list(_qpsolvers_backends()), "cvxpy": list(_cvxpy_backends())}
 
 
 def default_backend(n_robots: int) -> str:
     """The default SCP backend for ``n_robots`` (:data:`DEFAULT_SCP_BACKEND` or, above
     :data:`LARGE_N` robots and when installed, :data:`DEFAULT_LARGE_BACKEND`)."""
-    if n_robots > LARGE_N and "piqp" in available_backends()["qpsolvers"]:
+    if n_robots > LARGE_N and "piqp" in _qpsolvers_backends():
         return DEFAULT_LARGE_BACKEND
     return DEFAULT_SCP_BACKEND
 
@@ -154,23 +160,23 @@ def resolve_backend(backend: str | None, n_robots: int = 0) -> tuple[str, str]:
         backend = default_backend(n_robots)
     if not isinstance(backend, str) or not backend.strip():
         raise InvalidInputError(f"backend must be a string like 'qpsolvers:daqp', got {backend!r}")
-    avail = available_backends()
+    avail = {"qpsolvers": _qpsolvers_backends, "cvxpy": _cvxpy_backends}  # lazy lookups
     text = backend.strip().replace("/", ":")
     if ":" in text:
         family, solver = (t.strip() for t in text.split(":", 1))
         family = family.lower()
     elif text.lower() in ("cvxpy", "qpsolvers"):
         family, solver = text.lower(), ("CLARABEL" if text.lower() == "cvxpy" else "daqp")
-    elif text.lower() in avail["qpsolvers"]:
+    elif text.lower() in avail["qpsolvers"]():
         family, solver = "qpsolvers", text.lower()
-    elif text.upper() in avail["cvxpy"]:
+    elif text.upper() in avail["cvxpy"]():
         family, solver = "cvxpy", text.upper()
     else:
         raise InvalidInputError(
             f"unknown backend {backend!r}; installed: "
             + ", ".join(
-                [f"qpsolvers:{s}" for s in avail["qpsolvers"]]
-                + [f"cvxpy:{s}" for s in avail["cvxpy"]]
+                [f"qpsolvers:{s}" for s in avail["qpsolvers"]()]
+                + [f"cvxpy:{s}" for s in avail["cvxpy"]()]
             )
         )
     if family == "qpsolvers":
@@ -181,10 +187,10 @@ def resolve_backend(backend: str | None, n_robots: int = 0) -> tuple[str, str]:
         raise InvalidInputError(
             f"backend family must be 'qpsolvers' or 'cvxpy', got {family!r} in {backend!r}"
         )
-    if solver not in avail[family]:
+    if solver not in avail[family]():
         raise InvalidInputError(
             f"backend {backend!r}: solver {solver!r} is not installed for {family}; "
-            f"installed: {avail[family]}"
+            f"installed: {list(avail[family]())}"
         )
     return family, solver
 
