@@ -119,6 +119,10 @@ def assign_targets(current: ArrayLike, spots: ArrayLike) -> Assignment:
             f"and {p.shape[0]} spots"
         )
     cost = cost_matrix(q, p)
+    if not np.all(np.isfinite(cost)):
+        raise InvalidInputError(
+            "current and spots are too far apart: their distances overflow to inf"
+        )
     rows, cols = linear_sum_assignment(cost)  # rows == arange(n) for a square matrix
     spot_of = np.empty(q.shape[0], dtype=np.intp)
     spot_of[rows] = cols
