@@ -465,7 +465,12 @@ def run_mission(
     obstacles
         Environment obstacles (labels unique).
     formation
-        Table 2.1 parameters of the initial and new formations (Eq. 2.12, 3.2).
+        Table 2.1 parameters of the initial and new formations (Eq. 2.12, 3.2). The new
+        formations keep at least the robot radius ``r`` from the boundary (``margin`` is
+        raised to ``r`` for them if smaller): a spot on the boundary cannot be reached
+        against the edge repulsion of Eq. 3.10, which grows without bound there (see
+        :func:`~mrs_convex.reposition.reconfigure`). The initial formation uses
+        ``margin`` as given (0 reproduces Eq. 2.8).
     reposition
         IAPF parameters of the reconfiguration; default Table 3.1 (k_att = 6).
     transport_params
@@ -535,6 +540,10 @@ def run_mission(
     obs = _check_obstacles(obstacles)
     motion = motion or MotionParams()
     formation = formation or FormationParams()
+    # Spots of a new formation must be reachable under the edge field (Eq. 3.10).
+    reformation = (
+        formation if formation.margin >= formation.r else formation.replace(margin=formation.r)
+    )
     reposition = reposition or IAPFParams()
     transport_params = transport_params or IAPFParams.transport()
     safety = safety if safety is not None else SafetyParams(enabled=False)
@@ -644,7 +653,7 @@ def run_mission(
                 q,
                 newly,
                 tuple(obs) + tuple(failed_obs),
-                formation=formation,
+                formation=reformation,
                 iapf=reposition,
                 motion=motion,
                 safety=safety,

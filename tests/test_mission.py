@@ -203,3 +203,15 @@ def test_fault_records_validate() -> None:
     with pytest.raises(InvalidInputError, match="at_time"):
         Fault((2,), at_time=-1.0)
     assert Fault((3, 1), at_time=2).as_dict() == {"robots": [3, 1], "at_time": 2.0}
+
+
+def test_eq_2_8_margin_zero_still_reconfigures_to_reachable_spots() -> None:
+    """Margin 0 (Eq. 2.8 exact) for the initial formation; the new spots keep r inside."""
+    m = small(formation=FormationParams(margin=0.0), faults=[Fault((2,), at_time=0.4)])
+    assert m.success, m.failure
+    initial = m.stages[0].result.positions
+    assert PENTAGON.boundary_distance(initial).min() < 0.05  # the optimum touches the edges
+    rec = m.stages[2].result
+    spots = np.array(list(rec.targets.values()))
+    assert rec.polygon.boundary_distance(spots).min() >= FormationParams().r - 1e-6
+    check_safe(m)
