@@ -148,14 +148,36 @@ def _ms(x: Any) -> str:
 
 
 def format_table(report: dict[str, Any]) -> str:
-    """Text table of a report: one line per (kind, method, n)."""
+    """Text table of a report: one line per (kind, method, n); one section per kind.
+
+    Formation rows show time split, iterations, objective ratio to the best found and
+    feasibility; safety rows show the time per filter step against the raw backend
+    solve of the same QP (``step/raw``) and against a plain ``qpsolvers.solve_qp`` call
+    (``step/api``), the fast-path rate and the verified rate.
+    """
+    lines: list[str] = []
+    formation = [r for r in report["rows"] if r.get("kind") != "safety"]
+    safety = [r for r in report["rows"] if r.get("kind") == "safety"]
+    if formation:
+        lines += _formation_table(formation)
+    if safety:
+        lines += ([""] if lines else []) + _safety_table(safety)
+    for r in report["rows"]:
+        for reason in (r.get("failures") or [])[:3]:
+            lines.append(f"  failure {r['method']} n={r['n']}: {reason}")
+    for note in report.get("notes", []):
+        lines.append(f"  note: {note}")
+    return "\n".join(lines)
+
+
+def _formation_table(rows: list[dict[str, Any]]) -> list[str]:
     head = (
         f"{'kind':9} {'method':30} {'n':>4} {'med ms':>9} {'min':>8} {'max':>9} "
         f"{'build':>8} {'solve':>8} {'ovh':>8} {'iter':>5} {'ratio':>7} {'min r':>7} "
         f"{'>=.999':>6} {'feas':>5} {'fail':>4}"
     )
     lines = [head, "-" * len(head)]
-    for r in report["rows"]:
+    for r in rows:
         t = r.get("time") or {}
         ratio = r.get("ratio") or {}
         feas = r.get("feasible_rate", r.get("verified_rate"))
@@ -170,12 +192,31 @@ def format_table(report: dict[str, Any]) -> str:
             f"{_fmt(ratio.get('min'), '.4f'):>7} {_fmt(r.get('ratio_ge_0999'), '.2f'):>6} "
             f"{_fmt(feas, '.2f'):>5} {len(r.get('failures') or []):>4}"
         )
-    for r in report["rows"]:
-        for reason in (r.get("failures") or [])[:3]:
-            lines.append(f"  failure {r['method']} n={r['n']}: {reason}")
-    for note in report.get("notes", []):
-        lines.append(f"  note: {note}")
-    return "\n".join(lines)
+    return lines
+
+
+def _safety_table(rows: list[dict[str, Any]]) -> list[str]:
+    head = (
+        f"{'kind':9} {'method':30} {'n':>4} {'step ms':>9} {'min':>8} {'max':>9} "
+        f"{'raw ms':>8} {'step/raw':>8} {'api ms':>8} {'step/api':>8} {'fast':>5} "
+        f"{'verif':>5} {'fail':>4}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        t = r.get("time") or {}
+        ratio = r.get("ratio") or {}
+        if r.get("skipped"):
+            lines.append(f"{'safety':9} {r['method'][:30]:30} {r['n']:>4}  skipped")
+            continue
+        lines.append(
+            f"{'safety':9} {r['method'][:30]:30} {r['n']:>4} {_ms(t.get('median')):>9} "
+            f"{_ms(t.get('min')):>8} {_ms(t.get('max')):>9} {_ms(r.get('solve')):>8} "
+            f"{_fmt(ratio.get('median'), '.2f'):>8} {_ms(r.get('api_solve')):>8} "
+            f"{_fmt(r.get('ratio_api'), '.2f'):>8} {_fmt(r.get('fast_rate'), '.2f'):>5} "
+            f"{_fmt(r.get('verified_rate', r.get('feasible_rate')), '.2f'):>5} "
+            f"{len(r.get('failures') or []):>4}"
+        )
+    return lines
 
 
 def plot_report(report: dict[str, Any]) -> Any:
