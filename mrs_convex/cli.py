@@ -28,12 +28,12 @@ import json
 import logging
 import os
 import sys
-import tempfile
 import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from . import fileio
 from .exceptions import InvalidInputError, MrsConvexError
 
 __all__ = ["SUBCOMMANDS", "build_parser", "load_object", "main", "write_atomic"]
@@ -65,18 +65,7 @@ def write_atomic(path: str | os.PathLike[str], data: str | bytes) -> Path:
     directory = dest.parent if str(dest.parent) else Path(".")
     if not directory.is_dir():
         raise CliError(f"cannot write {dest}: directory {directory} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return dest
+    return fileio.write_atomic(dest, data)
 
 
 def save_figure_atomic(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:

@@ -19,7 +19,6 @@ import itertools
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .events import Event
+from .fileio import atomic_path, write_atomic
 from .geometry import ConvexPolygon, Obstacle, angular_order
 
 __all__ = [
@@ -131,20 +131,8 @@ def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 150) -> Pa
         bbox_inches="tight",
         pad_inches=0.12,
     )
-    _write_atomic(dest, buf.getvalue())
+    write_atomic(dest, buf.getvalue())
     return dest
-
-
-def _write_atomic(dest: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; figures are for sharing
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # -- drawing primitives -------------------------------------------------------------------
@@ -1357,9 +1345,7 @@ def animate_run(
         frames.append(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
 
     dest = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".gif", dir=dest.parent)
-    os.close(fd)
-    try:
+    with atomic_path(dest) as tmp:
         frames[0].save(
             tmp,
             format="GIF",
@@ -1368,11 +1354,6 @@ def animate_run(
             duration=max(round(1000 / fps), 20),
             loop=0,
         )
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return dest
 
 
