@@ -253,7 +253,7 @@ def _transport_map(
 # -- Fig. 4.5 -----------------------------------------------------------------------------
 
 
-@figure("fig_4_5", scenario="fig_4_5.toml")
+@figure("fig_4_5", scenario="fig_4_5.toml", group="fig_2_6")
 def fig_4_5(ctx: Context) -> FigureResult:
     """Fig. 4.5: the three survivors of Fig. 3.12 carry the object past A-F to the goal."""
     run = transport_run(ctx, "fig_4_5")
@@ -348,7 +348,7 @@ def _fig_4_2_story(run: Any) -> dict[str, Any]:
     }
 
 
-@figure("fig_4_2", scenario="fig_4_2.toml", group="fig_4_2")
+@figure("fig_4_2", scenario="fig_4_2.toml", group="fig_2_4")
 def fig_4_2(ctx: Context) -> FigureResult:
     """Fig. 4.2: the six survivors of Fig. 3.8 resume; faulty robots and A-E in the way."""
     run = transport_run(ctx, "fig_4_2")
@@ -460,7 +460,7 @@ def _near(t: np.ndarray, t0: float) -> int:
     return int(np.argmin(np.abs(t - t0)))
 
 
-@figure("fig_4_3", scenario="fig_4_2.toml", group="fig_4_2")
+@figure("fig_4_3", scenario="fig_4_2.toml", group="fig_2_4")
 def fig_4_3(ctx: Context) -> FigureResult:
     """Fig. 4.3: |F_object| of Fig. 4.2's run, with the points b, c, f, g of the text."""
     plotting = require("mrs_convex.plotting", "draw_force_magnitude")
@@ -1064,7 +1064,15 @@ def fig_5_4(ctx: Context) -> FigureResult:
         kg = _near(t, traps[1]["t"])
         f_rob = sorted((v, o) for o, v in e10.items() if o.startswith("robot ") and v > t[0])
         ka = _near(t, f_rob[0][0]) if f_rob else 0
-        kb = ka + int(np.argmin(mag[ka:kc])) if kc > ka else ka
+        # b: the lowest |F| while robot 10 is in that failed robot's range (before c)
+        kb = ka
+        if f_rob:
+            fo = next(o for o in run.obstacles if o.label == f_rob[0][1])
+            i10 = list(leg.robot_ids).index(10)
+            dist = np.linalg.norm(leg.robots[ka:kc, i10] - np.asarray(fo.position), axis=1)
+            out = np.nonzero(dist > sc.transport.rho_o)[0]
+            k_out = ka + (int(out[0]) if out.size else max(kc - ka, 1))
+            kb = ka + int(np.argmin(mag[ka:k_out]))
         win = max(1, round(sc.motion.stall_time / (t[1] - t[0])))
 
         def mean_force(k: int) -> float:
@@ -1243,4 +1251,83 @@ def fig_5_1_safety(ctx: Context) -> FigureResult:
     }
     return FigureResult(
         fig, checks, events=ms.events, scenario="fig_5_1_safety.toml", metrics=metrics
+    )
+
+
+# -- Fig. 4.4 -----------------------------------------------------------------------------
+
+
+@figure("fig_4_4", scenario="fig_4_4.toml", group="fig_2_5")
+def fig_4_4(ctx: Context) -> FigureResult:
+    """Fig. 4.4: robots 1 and 5 meet B and A together, pushed apart: the MRS is trapped."""
+    run = transport_run(ctx, "fig_4_4")
+    tr = run.result
+    sc = run.scenario
+    traps = _mrs_traps(tr)
+    notes: list[tuple[float, int, str, str | None]] = []
+    e1, e5 = tr.entered.get(1, {}), tr.entered.get(5, {})
+    if "B" in e1:
+        notes.append((e1["B"], 1, "robot 1 meets B", "B"))
+    if "A" in e5:
+        notes.append((e5["A"], 5, "robot 5 meets A", "A"))
+    fig = _transport_map(
+        run,
+        "Fig. 4.4 - transport resumed by the 4 healthy robots of Fig. 3.11 "
+        "(robots 3, 4 failed), obstacles A, B",
+        annotate=notes,
+    )
+    checks = Checks()
+    _transport_common_checks(checks, run, 4, "fig_3_11", ctx)
+    dt = float(tr.t[1] - tr.t[0])
+    checks.add(
+        "robots_1_and_5_meet_B_and_A_at_the_same_time",
+        "B" in e1 and "A" in e5 and abs(e1["B"] - e5["A"]) <= 5 * dt,
+        f"robot 1 enters B's range at {e1.get('B', math.nan):.3f} s, robot 5 enters A's at "
+        f"{e5.get('A', math.nan):.3f} s",
+    )
+    tp = traps[0] if traps else None
+    ok_dir = False
+    detail = "no trap"
+    if tp is not None:
+        k = _step(tr, tp["t"])
+        i1, i5 = list(tr.robot_ids).index(1), list(tr.robot_ids).index(5)
+        goal_dir = tr.real_goal - tr.centroid[k]
+        goal_dir = goal_dir / np.linalg.norm(goal_dir)
+        nrm = np.array([-goal_dir[1], goal_dir[0]])  # "up" relative to the motion (-x)
+        up = np.array([0.0, 1.0])
+        r1, r5 = tr.rep[k, i1], tr.rep[k, i5]
+        ok_dir = float(r1 @ up) > 0 and float(r5 @ up) < 0
+        detail = (
+            f"at t = {tp['t']:.3f} s: repulsion on robot 1 {np.round(r1, 2).tolist()}, on robot "
+            f"5 {np.round(r5, 2).tolist()} m/s (y components {r1[1]:+.2f}, {r5[1]:+.2f}); "
+            f"lateral sum {float((r1 + r5) @ nrm):+.2f} m/s"
+        )
+    checks.add("B_pushes_robot_1_up_A_pushes_robot_5_down", ok_dir, detail)
+    checks.add(
+        "two_opposite_repulsions_on_two_robots_trap_the_mrs",
+        len(traps) == 1
+        and tp is not None
+        and tp["fields"].get(1) == ("B",)
+        and tp["fields"].get(5) == ("A",)
+        and set(tp["by"]) == {"A", "B"}
+        and tp["force"] < sc.motion.force_tol,
+        f"{len(traps)} trap(s); robots in ranges {tp['fields']}, |F| = {tp['force']:.4f} m/s "
+        f"({tp['condition']} condition)"
+        if tp
+        else "no trap",
+    )
+    tmp = tr.temporary_targets[0] if tr.temporary_targets else None
+    checks.add(
+        "temporary_target_frees_the_mrs",
+        tmp is not None and tmp.reached_t is not None and tr.success,
+        (
+            f"c_temp {np.round(tmp.centroid, 3).tolist()} from robot {tmp.robot} / {tmp.obstacle} "
+            f"(rule {tmp.rule}: {tmp.n_feasible}/{tmp.n_candidates} candidates outside every "
+            f"involved range), reached at {tmp.reached_t:.3f} s"
+            if tmp is not None and tmp.reached_t is not None
+            else "no temporary target reached"
+        ),
+    )
+    return FigureResult(
+        fig, checks, events=tr.events, scenario="fig_4_4.toml", metrics=_transport_metrics(tr)
     )
