@@ -1184,6 +1184,24 @@ def _margin_series(run: Any) -> dict[str, np.ndarray]:
     }
 
 
+def _safety_activity(run: Any) -> tuple[int, int, float]:
+    """(commands the safety filter changed, commands filtered, largest correction m/s)."""
+    changed = total = 0
+    corr = 0.0
+    for s in run.result.stages:
+        res = s.result
+        if s.kind == "transport" and res.safety_changed is not None:
+            changed += int(np.sum(res.safety_changed))
+            total += len(res.safety_changed)
+            corr = max(corr, float(np.max(res.safety_correction, initial=0.0)))
+        elif s.kind == "reconfiguration":
+            for mv in res.moves.values():
+                changed += int(np.sum(mv.safety_changed))
+                total += len(mv.safety_changed)
+                corr = max(corr, float(np.max(mv.safety_correction, initial=0.0)))
+    return changed, total, corr
+
+
 @figure("fig_5_1_safety", scenario="fig_5_1_safety.toml", group="fig_5_1_safety")
 def fig_5_1_safety(ctx: Context) -> FigureResult:
     """The Fig. 5.1 mission with the QP safety layer on: the three margins compared."""
@@ -1203,8 +1221,8 @@ def fig_5_1_safety(ctx: Context) -> FigureResult:
         ("balance", "balance margin: depth of $c_o$ in the support hull (m)"),
     )
     for ax, (key, label) in zip(np.atleast_1d(axes), names, strict=True):
-        ax.plot(sa["t"], sa[key], ".", ms=1.5, color="0.45", label="thesis IAPF (safety off)")
-        ax.plot(sb["t"], sb[key], ".", ms=1.5, color="#1565c0", label="IAPF + QP safety layer")
+        ax.plot(sa["t"], sa[key], "o", ms=4, color="0.75", label="thesis IAPF (safety off)")
+        ax.plot(sb["t"], sb[key], ".", ms=1.2, color="#1565c0", label="IAPF + QP safety layer")
         ax.axhline(0.0, color="#c62828", lw=1.0, ls="--", label="0 (violation below)")
         ax.set_xlabel("mission time t (s)")
         ax.set_ylabel(label, fontsize=9)
@@ -1212,9 +1230,12 @@ def fig_5_1_safety(ctx: Context) -> FigureResult:
         fin = np.concatenate([sa[key][np.isfinite(sa[key])], sb[key][np.isfinite(sb[key])]])
         if fin.size:
             ax.set_ylim(min(-0.05, float(fin.min()) - 0.05), min(float(fin.max()) + 0.1, 3.0))
-        ax.legend(loc="upper right", fontsize=7, markerscale=6)
+        if key == "balance":
+            ax.legend(loc="center right", fontsize=8, markerscale=3, framealpha=0.9)
+    changed, total_cmds, corr = _safety_activity(safe)
     fig.suptitle(
-        "Fig. 5.1 mission with the QP safety layer: margins over the mission (I -> II -> III)",
+        "Fig. 5.1 mission with the QP safety layer: margins over the mission (I -> II -> III); "
+        f"the layer changed {changed} of {total_cmds} commands (max correction {corr:.3g} m/s)",
         fontsize=11,
     )
     mb, ms = base.result, safe.result
@@ -1248,6 +1269,8 @@ def fig_5_1_safety(ctx: Context) -> FigureResult:
         f"{ms.min_balance_margin:.4f} m with the layer, {mb.min_balance_margin:.4f} m without",
     )
     metrics = {
+        "safety_changed_commands": [changed, total_cmds],
+        "max_correction_m_s": corr,
         "without_layer": {
             "min_clearance_margin": mb.min_clearance - rho_c,
             "min_boundary": mb.min_boundary_margin,
