@@ -184,7 +184,9 @@ def solve_formation(
     else:
         from .sqp import BACKEND, slsqp_from_start
 
-        if backend not in (None, BACKEND, "scipy", "SLSQP", "slsqp"):
+        if backend is not None and (
+            not isinstance(backend, str) or backend not in (BACKEND, "scipy", "SLSQP", "slsqp")
+        ):
             raise InvalidInputError(
                 f"method 'slsqp' has the single backend {BACKEND!r}, got {backend!r}"
             )
