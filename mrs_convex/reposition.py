@@ -823,6 +823,12 @@ def reconfigure(
                 raise InvalidInputError(
                     f"formation_kwargs must not set {bad!r}: reconfigure passes it"
                 )
+        unknown = sorted(set(kwargs) - {"method", "backend", "starts", "seed"})
+        if unknown:
+            raise InvalidInputError(
+                f"formation_kwargs: unknown key(s) {unknown}; allowed: method, backend, "
+                "starts, seed"
+            )
         fres = solve_formation(
             polygon,
             len(survivors),
