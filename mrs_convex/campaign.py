@@ -34,6 +34,7 @@ import json
 import logging
 import math
 import os
+import re
 import tempfile
 import time
 import traceback
@@ -56,6 +57,7 @@ __all__ = [
     "MissionDistribution",
     "MissionTask",
     "evaluate_mission",
+    "failure_class",
     "format_summary",
     "generate_mission",
     "load_records",
@@ -1023,6 +1025,9 @@ def _write_atomic(path: Path, data: str | bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual mode
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -1063,6 +1068,20 @@ def _progress(total: int, enabled: bool) -> Any:
 # ---------------------------------------------------------------------------------------
 
 
+def failure_class(reason: str | None) -> str:
+    """A failure reason without its numbers and robot lists, for counting alike failures.
+
+    ``"transport II -> III failed: trapped: local minimum after 10 temporary targets"``
+    becomes ``"transport II -> III failed: trapped"``; robot lists become ``[..]`` and
+    numbers ``#``.
+    """
+    if not reason:
+        return "(none)"
+    text = re.sub(r"\[[^\]]*\]", "[..]", str(reason))
+    text = re.sub(r"(?<![A-Za-z])[-+]?\d+(\.\d+)?(e[-+]?\d+)?", "#", text)
+    return ":".join(text.split(":")[:2]).strip()[:100]
+
+
 def _stats(values: Sequence[float]) -> dict[str, float | None]:
     """min / 5th percentile / median / max of the finite values (None when there are none)."""
     v = np.asarray([x for x in values if x is not None], dtype=float)
@@ -1096,7 +1115,8 @@ def _summarize_setting(rs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         group = [r for r in rs if r.get("n_robots") == nr]
         ok = sum(1 for r in group if r["status"] == "success")
         by_robots[str(nr)] = {"missions": len(group), "success": ok, "rate": ok / len(group)}
-    reasons = Counter(str(r["failure"]).split(":")[0][:80] for r in rs if r["status"] == "failure")
+    reasons = Counter(failure_class(r["failure"]) for r in rs if r["status"] == "failure")
+
     return {
         "missions": n,
         "success": status.get("success", 0),
@@ -1172,7 +1192,7 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
 
 
 def _fmt(value: Any, spec: str = ".3f") -> str:
-    return "-" if value is None else format(value, spec)
+    return "-" if value is None else format(value + 0.0, spec)  # + 0.0: no "-0.0000"
 
 
 def format_summary(summary: Mapping[str, Any]) -> str:

@@ -231,7 +231,7 @@ def test_summary_counts_by_hand():
     assert on["min_clearance"]["min"] == pytest.approx(-0.02)
     assert on["formation_failures"] == {"missions": 1, "total": 1}
     assert on["error_types"] == {"SolverError": 1}
-    assert on["failure_reasons"] == {"trapped": 2}
+    assert on["failure_reasons"] == {"trapped: leg": 2}
     assert on["success_by_robots"] == {
         "4": {"missions": 2, "success": 1, "rate": 0.5},
         "5": {"missions": 2, "success": 0, "rate": 0.0},
@@ -243,6 +243,16 @@ def test_summary_counts_by_hand():
     table = cp.format_summary({"settings": s})
     assert "safety on" in table and "safety off" in table
     assert "1/4" in table  # collisions on: 1 mission, 4 steps
+
+
+def test_failure_classes_drop_numbers_and_lists():
+    a = "transport II -> III failed: trapped: local minimum after 10 temporary targets"
+    b = "transport II -> III failed: trapped: local minimum after 3 temporary targets"
+    assert cp.failure_class(a) == cp.failure_class(b) == "transport II -> III failed: trapped"
+    c = "fewer than 3 survivors after robots [1, 2, 5] failed at waypoint II: 2 left"
+    d = "fewer than 3 survivors after robots [4] failed at waypoint II: 1 left"
+    assert cp.failure_class(c) == cp.failure_class(d)
+    assert cp.failure_class(None) == "(none)"
 
 
 def test_plots_are_written(tmp_path):
