@@ -435,7 +435,7 @@ def test_transport(six, kw):
 def test_run_mission(kw):
     from mrs_convex.mission import Fault, run_mission
 
-    if kw["faults"] == "one":
+    if isinstance(kw["faults"], str) and kw["faults"] == "one":
         kw["faults"] = [Fault((2,), at_waypoint=1)]
     res = call(
         run_mission,
