@@ -53,6 +53,10 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
+#: Slack of the collision check, m: the safety filter holds a robot exactly on the
+#: barrier ||q - o|| = rho_c, which floating point then reports ~1e-16 m inside.
+_COLLISION_TOL = 1e-9
+
 FloatArray = NDArray[np.float64]
 
 #: Relative tolerance on "outside the repulsive range": the candidate P of Eq. 3.12 lies
@@ -836,7 +840,7 @@ def transport(
             stall.reset()
             f = transport_forces(c, active, q, xy, iapf)
             cmd = f.command
-        if status is None and xy.shape[0] and clear < iapf.rho_c:
+        if status is None and xy.shape[0] and clear < iapf.rho_c - _COLLISION_TOL:
             i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
             fail(
                 t,
