@@ -789,6 +789,8 @@ def _result_or_error(task: MissionTask, fut: Any) -> dict[str, Any]:
                     "type": type(exc).__name__,
                     "message": str(exc),
                     "package_error": isinstance(exc, MrsConvexError),
+                    "origin": "",
+                    "infrastructure": True,  # the worker, not the mission: rerun on resume
                 },
                 "wall_time": None,
                 "worker": None,
@@ -923,7 +925,8 @@ def run_campaign(
         Write the figures of :func:`plot_campaign` into ``out_dir``.
     resume
         Skip ``(index, safety)`` pairs already in ``out_dir/results.jsonl`` (default);
-        ``False`` starts the file afresh.
+        ``False`` starts the file afresh. Pairs whose worker died (an ``error`` with
+        ``infrastructure: true``, e.g. a killed process) are run again.
     quiet
         Keep the missions' own log messages below ERROR quiet (their outcome is in the
         records); ``False`` leaves the logging configuration alone.
@@ -969,7 +972,11 @@ def run_campaign(
             f"{results_path} holds a campaign with seed(s) {sorted(seeds_on_disk)}, not "
             f"{seed}; use another out_dir or resume=False"
         )
-    done = {(int(r["index"]), str(r["safety"])) for r in previous}
+    done = {
+        (int(r["index"]), str(r["safety"]))
+        for r in previous
+        if not (r.get("error") or {}).get("infrastructure")
+    }
     settings = SAFETY_SETTINGS[safety]
     tasks = [
         MissionTask(seed, i, s, generator, runner, logging.ERROR if quiet else None)

@@ -468,3 +468,23 @@ def test_cli_campaign_small_run(tmp_path, capsys):
     assert main(["campaign", "--missions", "0", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "n_missions" in err and "Traceback" not in err
+
+
+def dying_runner(spec: dict, safety: bool) -> dict:
+    import os
+
+    if spec["x"] > 0.5:
+        os._exit(3)  # the worker process dies: BrokenProcessPool in the parent
+    return fake_runner(spec, safety)
+
+
+def test_dead_worker_is_recorded_then_rerun_on_resume(tmp_path):
+    kw = {**FAKE, "runner": dying_runner}
+    first = cp.run_campaign(6, 4, tmp_path, safety="on", workers=1, **kw)
+    assert len(first.records) == 6  # nothing lost: every pair has a record
+    dead = [r for r in first.records if (r["error"] or {}).get("infrastructure")]
+    assert dead and all(r["status"] == "error" for r in dead)
+    assert {r["error"]["type"] for r in dead} == {"BrokenProcessPool"}
+    again = cp.run_campaign(6, 4, tmp_path, safety="on", workers=0, **FAKE)
+    assert again.ran == len(dead)
+    assert not any((r["error"] or {}).get("infrastructure") for r in again.records)
