@@ -29,6 +29,9 @@ from mrs_convex import (
     SafetyParams,
 )
 
+# adversarial magnitudes (1e300) overflow inside numpy on purpose
+pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
+
 FAST = settings(
     deadline=None,
     max_examples=100,
