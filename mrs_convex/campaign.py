@@ -35,7 +35,6 @@ import logging
 import math
 import os
 import re
-import tempfile
 import time
 import traceback
 from collections import Counter
@@ -48,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .exceptions import InvalidInputError, MrsConvexError
+from .fileio import write_atomic
 
 __all__ = [
     "DEFAULT_DISTRIBUTION",
@@ -1021,24 +1021,9 @@ def run_campaign(
         "ran": len(new),
         "skipped": skipped,
     }
-    _write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True) + "\n")
     figures = plot_campaign(records, out) if plots and records else []
     return CampaignResult(out, records, summary, len(new), skipped, figures)
-
-
-def _write_atomic(path: Path, data: str | bytes) -> None:
-    """Write through a temporary file in the same directory and rename (no partial files)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _save_figure(fig: Any, path: Path) -> None:
@@ -1046,7 +1031,7 @@ def _save_figure(fig: Any, path: Path) -> None:
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    _write_atomic(path, buf.getvalue())
+    write_atomic(path, buf.getvalue())
 
 
 class _NoBar:
