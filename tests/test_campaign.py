@@ -268,8 +268,10 @@ def test_plots_are_written(tmp_path):
         plots=True,
     )
     assert sorted(p.name for p in res.plots) == ["margins.png", "success_by_robots.png"]
-    for p in res.plots:
+    for p in [*res.plots, tmp_path / cp.SUMMARY_FILE]:
         assert p.stat().st_size > 1000
+        assert p.stat().st_mode & 0o044  # readable by others (mkstemp alone gives 0600)
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
 # -- the real missions ----------------------------------------------------------------------
