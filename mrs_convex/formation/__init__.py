@@ -65,6 +65,11 @@ log = logging.getLogger(__name__)
 METHODS = ("scp", "slsqp")
 
 
+#: Upper bound on ``starts``: beyond it a call would run for minutes to hours (a typo,
+#: not a request); the quality default uses at most 30.
+MAX_STARTS = 1000
+
+
 def default_starts(n_robots: int) -> int:
     """The quality default number of starts for ``n_robots`` robots.
 
@@ -146,9 +151,14 @@ def solve_formation(
         raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
     method = method.lower()
     if starts is not None and (
-        isinstance(starts, bool) or not isinstance(starts, int | np.integer) or starts < 1
+        isinstance(starts, bool)
+        or not isinstance(starts, int | np.integer)
+        or not 1 <= starts <= MAX_STARTS
     ):
-        raise InvalidInputError(f"starts must be a positive integer or None, got {starts!r}")
+        raise InvalidInputError(
+            f"starts must be an integer from 1 to {MAX_STARTS} or None (quality default),"
+            f" got {starts!r}"
+        )
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise InvalidInputError(f"seed must be a non-negative integer, got {seed!r}")
     problem = FormationProblem.create(polygon, n_robots, faulty=faulty, params=params)
