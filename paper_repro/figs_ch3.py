@@ -786,6 +786,8 @@ def fig_3_12(ctx: Context) -> FigureResult:
     title = "Fig. 3.12 - reconfiguration of the 3 survivors of Fig. 2.6 (robot 2 failed)"
     if explicit:
         title += "\nexplicit targets (a feasible point of Eq. 3.2)"
+    else:
+        title += "\nthe solver's new optimal formation (Eq. 3.2)"
     title += f"; order {'-'.join(map(str, res.executed_order))}"
     fig = _reconf_map(run, title, figsize=(9.0, 6.4))
     ax = fig.axes[0]
@@ -865,6 +867,15 @@ def fig_3_12(ctx: Context) -> FigureResult:
             f"boundary margin {inside:.3f} m, pairwise {pair:.3f} m, to robot 2 {to_f:.3f} m "
             f"(d_r = {fpar.d_r}), |c_r - c_o| = {gap:.1e} m",
         )
+    else:
+        ok, detail = _eq_3_2_point(res, sc.formation)
+        checks.add(
+            "three_survivors_new_optimal_formation",
+            ok and len(res.survivors) == 3 and res.formation.get("status") == "optimal",
+            detail + f"; solver status {res.formation.get('status')}",
+        )
+        ok, detail = _hungarian_is_optimal(res)
+        checks.add("hungarian_assignment_minimal", ok, detail)
     return FigureResult(
         fig,
         checks,
