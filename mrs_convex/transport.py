@@ -30,7 +30,7 @@ import logging
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -824,7 +824,7 @@ def transport(
             )
             cmd = np.zeros(2)
         elif temp is not None and float(np.linalg.norm(active - c)) < motion.temp_tol:
-            temp = _reached(temp, t)
+            temp = replace(temp, reached_t=t)
             temps[-1] = temp
             events.append(
                 Event(
@@ -1023,18 +1023,3 @@ def transport(
         result.min_clearance,
     )
     return result
-
-
-def _reached(temp: TransportEscape, t: float) -> TransportEscape:
-    return TransportEscape(
-        t=temp.t,
-        centroid=temp.centroid,
-        robot=temp.robot,
-        obstacle=temp.obstacle,
-        point=temp.point,
-        rule=temp.rule,
-        involved=temp.involved,
-        n_candidates=temp.n_candidates,
-        n_feasible=temp.n_feasible,
-        reached_t=t,
-    )
