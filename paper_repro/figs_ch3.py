@@ -617,7 +617,7 @@ def _clip_line(seg: np.ndarray, verts: np.ndarray) -> np.ndarray:
 def fig_3_5(ctx: Context) -> FigureResult:
     """Fig. 3.5: same region, c_o outside both triangles -> feasible (Sec. 3.5)."""
     fig, checks, info = _balance_figure(ctx, "fig_3_5", "5", "a")
-    dec, res = info["decision"], info["run"]
+    dec = info["decision"]
     checks.add(
         "line_through_neighbours_splits_object",
         len(info["neighbours"]) == 2,
@@ -639,15 +639,7 @@ def fig_3_5(ctx: Context) -> FigureResult:
         dec["feasible"] and dec["case"] == "same_side",
         f"reposition_feasible: feasible={dec['feasible']}, case={dec['case']}",
     )
-    return FigureResult(
-        fig,
-        checks,
-        events=res.events,
-        order=list(res.executed_order),
-        travel=_travel(res),
-        scenario="fig_3_5.toml",
-        metrics={"decision": dec, "others_depth": info["others_depth"]},
-    )
+    return _balance_result(fig, checks, info, "fig_3_5")
 
 
 @figure("fig_3_6", scenario="fig_3_6.toml")
@@ -678,14 +670,20 @@ def fig_3_6(ctx: Context) -> FigureResult:
         dec["feasible"] and dec["case"] == "others_alone",
         f"reposition_feasible: feasible={dec['feasible']}, case={dec['case']}",
     )
+    return _balance_result(fig, checks, info, "fig_3_6")
+
+
+def _balance_result(fig: Any, checks: Checks, info: dict[str, Any], key: str) -> FigureResult:
+    """The record of Fig. 3.5 / 3.6: the run's events, order, travel and the decision."""
+    res = info["run"]
     return FigureResult(
         fig,
         checks,
         events=res.events,
         order=list(res.executed_order),
         travel=_travel(res),
-        scenario="fig_3_6.toml",
-        metrics={"decision": dec, "others_depth": info["others_depth"]},
+        scenario=f"{key}.toml",
+        metrics={"decision": info["decision"], "others_depth": info["others_depth"]},
     )
 
 
