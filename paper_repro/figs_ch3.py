@@ -965,24 +965,32 @@ def _trap_story(res: Any, robot: int) -> dict[str, Any]:
     }
 
 
+def _survivors_map(
+    ctx: Context, key: str, run: Any, fig_no: str, form: str, figsize: tuple[float, float]
+) -> tuple[Any, Checks]:
+    """Map of Fig. 3.8 / 3.11 (failed robots, order, traps) and the shared checks."""
+    res = run.result
+    title = (
+        f"Fig. {fig_no} - reconfiguration of the {len(res.survivors)} survivors of "
+        f"Fig. {form}'s formation\nrobots {', '.join(map(str, res.failed))} failed; "
+        f"order {'-'.join(map(str, res.executed_order))}"
+    )
+    fig = _reconf_map(run, title, figsize=figsize)
+    ax = fig.axes[0]
+    _mark_traps(ax, res)
+    _legend(ax)
+    checks = Checks()
+    _common_reconf_checks(checks, ctx, key, run)
+    return fig, checks
+
+
 @figure("fig_3_8", scenario="fig_3_8.toml", group="fig_2_4")
 def fig_3_8(ctx: Context) -> FigureResult:
     """Fig. 3.8: the six survivors of Fig. 2.4's formation reconfigure around A, B, C."""
     run = reconfiguration_run(ctx, "fig_3_8")
     sc, res = run.scenario, run.result
     par = sc.reposition
-    title = (
-        "Fig. 3.8 - reconfiguration of the 6 survivors of Fig. 2.4's formation\n"
-        f"robots {', '.join(map(str, res.failed))} failed; "
-        f"order {'-'.join(map(str, res.executed_order))}"
-    )
-    fig = _reconf_map(run, title, figsize=(9.6, 7.4))
-    ax = fig.axes[0]
-    _mark_traps(ax, res)
-    _legend(ax)
-
-    checks = Checks()
-    _common_reconf_checks(checks, ctx, "fig_3_8", run)
+    fig, checks = _survivors_map(ctx, "fig_3_8", run, "3.8", "2.4", (9.6, 7.4))
     ids = list(res.robot_ids)
     still = all(
         np.allclose(res.final_positions[ids.index(k)], res.start_positions[ids.index(k)])
@@ -1276,18 +1284,7 @@ def fig_3_11(ctx: Context) -> FigureResult:
     run = reconfiguration_run(ctx, "fig_3_11")
     sc, res = run.scenario, run.result
     par, poly = sc.reposition, res.polygon
-    title = (
-        "Fig. 3.11 - reconfiguration of the 4 survivors of Fig. 2.5's formation\n"
-        f"robots {', '.join(map(str, res.failed))} failed; "
-        f"order {'-'.join(map(str, res.executed_order))}"
-    )
-    fig = _reconf_map(run, title, figsize=(9.2, 6.8))
-    ax = fig.axes[0]
-    _mark_traps(ax, res)
-    _legend(ax)
-
-    checks = Checks()
-    _common_reconf_checks(checks, ctx, "fig_3_11", run)
+    fig, checks = _survivors_map(ctx, "fig_3_11", run, "3.11", "2.5", (9.2, 6.8))
     checks.add("robots_3_4_fail", tuple(res.failed) == (3, 4), f"failed {list(res.failed)}")
     env = {o.label: o for o in _env(run)}
     checks.add(
