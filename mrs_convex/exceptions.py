@@ -12,11 +12,13 @@ so ``except ValueError`` keeps working for callers that do not know the package.
      +-- InfeasibleError (ValueError)       the problem has no solution (too many robots, ...)
      +-- SolverError (RuntimeError)         a numerical backend failed or returned a wrong answer
      +-- MissionError (RuntimeError)        a simulated mission could not complete
+ +-- DependencyError (ImportError)      an optional dependency (an extra) is not installed
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "DependencyError",
     "InfeasibleError",
     "InvalidInputError",
     "MissionError",
@@ -72,3 +74,20 @@ class SolverError(MrsConvexError, RuntimeError):
 
 class MissionError(MrsConvexError, RuntimeError):
     """A simulated stage or mission could not complete (trapped, infeasible order, ...)."""
+
+
+class DependencyError(MrsConvexError, ImportError):
+    """An optional part of the package needs a dependency that is not installed.
+
+    Parameters
+    ----------
+    message
+        What is missing, naming the package, the extra that provides it and the command
+        that installs it (e.g. ``pip install "mrs_convex[physics]"``).
+    extra
+        Name of the optional extra (``"physics"``), if any.
+    """
+
+    def __init__(self, message: str, extra: str | None = None) -> None:
+        super().__init__(message)
+        self.extra = extra
