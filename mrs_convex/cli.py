@@ -19,6 +19,8 @@ Subcommands
     Backend comparison (see :mod:`mrs_convex.bench`).
 ``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off]``
     Run a scenario file (mission or one stage): log, figures, GIF, summary.
+``physics LOG.json --out DIR [--mass KG] [--h M] [--mu MU] [--each-stage]``
+    Replay a simulate log in MuJoCo (optional extra ``physics``): slip, tilt, falls.
 """
 
 from __future__ import annotations
@@ -567,9 +569,80 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if run.success else 1
 
 
+# -- physics ---------------------------------------------------------------------------
+def _add_physics(sub: Any) -> None:
+    p = sub.add_parser(
+        "physics",
+        help="replay a simulate log in MuJoCo: slip, tilt, lost supports, falls",
+        description=(
+            "Replay DIR/log.json of `mrs-convex simulate` (a mission, transport or "
+            "reconfiguration) in the MuJoCo rigid-body engine and judge it: slip of the "
+            "object against the formation <= 1 cm, tilt <= 0.5 deg, no fall. Writes "
+            "OUT/physics.json (per step), OUT/physics.txt and OUT/physics.png. Needs the "
+            'optional extra: pip install "mrs_convex[physics]". Exit code 0 if the motion '
+            "holds, 1 if not, 2 on bad input."
+        ),
+    )
+    p.add_argument("log", help="log.json written by `mrs-convex simulate ... --out DIR`")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--mass", type=float, default=None, help="object mass, kg (default 20)")
+    p.add_argument(
+        "--h", type=float, default=None, help="centre-of-mass height above the tops, m (0.15)"
+    )
+    p.add_argument("--mu", type=float, default=None, help="friction coefficient (default 0.5)")
+    p.add_argument("--r", type=float, default=None, help="robot radius, m (default: the log's)")
+    p.add_argument(
+        "--each-stage",
+        action="store_true",
+        help="start every stage from its logged pose at rest (judge each stage alone)",
+    )
+    p.add_argument(
+        "--interpolation",
+        choices=["smooth", "linear"],
+        default="smooth",
+        help="robot motion between samples: continuous velocity (default) or velocity steps",
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip physics.png")
+    p.set_defaults(func=cmd_physics)
+
+
+def cmd_physics(args: argparse.Namespace) -> int:
+    """Run ``mrs-convex physics``: replay, print the summary, write the report files."""
+    from . import physics
+
+    physics.require_mujoco()  # DependencyError (exit 2) before anything is written
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out} exists and is not a directory")
+    if not out.exists() and not out.parent.exists():
+        raise CliError(f"--out {out}: parent directory {out.parent} does not exist")
+    overrides = {
+        k: v for k, v in (("mass", args.mass), ("h", args.h), ("mu", args.mu)) if v is not None
+    }
+    dynamics = physics.ObjectDynamics(**overrides)
+    record = physics.motion_record(args.log, r=args.r)  # bad log -> exit 2, nothing written
+    report = physics.replay(
+        record,
+        dynamics=dynamics,
+        each_stage=args.each_stage,
+        interpolation=args.interpolation,
+    )
+    out.mkdir(exist_ok=True)
+    written = physics.write_report(report, out, plots=not args.no_plots)
+    sys.stdout.write(report.summary() + "\n")
+    sys.stdout.write("  wrote " + ", ".join(str(p) for p in written) + "\n")
+    return 0 if report.holds else 1
+
+
 # -- entry point ---------------------------------------------------------------------------
 #: Subcommand registrars, in display order. Append yours (``_add_simulate``, ...).
-SUBCOMMANDS: list[Callable[[Any], None]] = [_add_solve, _add_bench, _add_campaign, _add_simulate]
+SUBCOMMANDS: list[Callable[[Any], None]] = [
+    _add_solve,
+    _add_bench,
+    _add_campaign,
+    _add_simulate,
+    _add_physics,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

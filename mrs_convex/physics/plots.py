@@ -38,9 +38,9 @@ def _stages(ax: Any, report: ReplayReport, labels: bool) -> None:
                 fontsize=8,
                 color="0.35",
             )
-    fall = report.fell_at
-    if fall is not None:
-        ax.axvline(fall, color="#c62828", lw=1.2, ls="-", zorder=4)
+    for s in report.stages:
+        if s.t_fall is not None:
+            ax.axvline(s.t_fall, color="#c62828", lw=1.2, ls="-", zorder=4)
 
 
 def replay_figure(report: ReplayReport) -> Any:
@@ -48,8 +48,11 @@ def replay_figure(report: ReplayReport) -> Any:
 
     Slip and tilt use logarithmic axes (a holding replay stays in the 0.01-10 mm range, a
     falling one reaches metres) with the thresholds dashed; stages are shaded (transport
-    blue, reconfiguration orange) and a fall is a red vertical line.
+    blue, reconfiguration orange) and each fall is a red vertical line. Values below
+    0.01 mm and 1e-4 deg are drawn at those floors.
     """
+    from matplotlib.ticker import NullFormatter
+
     from ..plotting import new_figure
 
     th = report.thresholds
@@ -66,8 +69,9 @@ def replay_figure(report: ReplayReport) -> Any:
         ax.plot(t, v, color="#1f3b73", lw=1.3, zorder=3)
         ax.axhline(limit, color="#c62828", ls="--", lw=1.0, zorder=2, label=f"threshold {limit:g}")
         ax.set_yscale("log")
+        ax.yaxis.set_minor_formatter(NullFormatter())  # minor labels cost seconds of layout
         ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3, which="both")
+        ax.grid(True, alpha=0.3, which="major")
         ax.legend(loc="lower right", fontsize=8)
     ax = axes[2]
     _stages(ax, report, labels=False)
