@@ -267,6 +267,7 @@ def _mission(d: Mapping[str, Any], r: float, where: str) -> MotionRecord:
         if isinstance(w, Mapping)
     ]
     b = _Builder(ids, q0, r)
+    seen: dict[str, int] = {}
     for i, st in enumerate(stages):
         w = f"{where}, stage {i}"
         kind = _need(st, "kind", w, "stage kind")
@@ -278,6 +279,9 @@ def _mission(d: Mapping[str, Any], r: float, where: str) -> MotionRecord:
                 if 0 < leg < len(wps)
                 else f"transport leg {leg}"
             )
+            seen[name] = seen.get(name, 0) + 1
+            if seen[name] > 1:  # the leg resumed after a fault paused it
+                name = f"{name} (part {seen[name]})"
             _transport(b, res, name, f"{w} ({name})")
         elif kind == "reconfiguration":
             name = f"reconfiguration at {st.get('where') or f'leg {leg}'}"
@@ -311,13 +315,15 @@ def _legs(d: Mapping[str, Any], r: float, where: str) -> MotionRecord:
     return b.record(where)
 
 
-def _single_transport(d: Mapping[str, Any], r: float, where: str) -> MotionRecord:
+def _single_transport(
+    d: Mapping[str, Any], r: float, where: str, label: str = "transport"
+) -> MotionRecord:
     ids = _ids(_need(d, "robot_ids", where, "robot numbers"), where)
     q = _array(
         _need(d, "robots", where, "per-step robot positions"), (None, len(ids), 2), where, "robots"
     )
     b = _Builder(ids, q[0], r)
-    _transport(b, d, "transport", where)
+    _transport(b, d, label, where)
     return b.record(where)
 
 
@@ -359,6 +365,14 @@ def _from_dict(d: Mapping[str, Any], r: float | None, where: str) -> MotionRecor
             )
         if not isinstance(res, Mapping):
             raise InvalidInputError(f"{where}: 'result' must be a JSON object; {_HINT}")
+        if kind == "transport" and "legs" not in res:
+            wps = [
+                w.get("label", str(i))
+                for i, w in enumerate((d.get("scenario") or {}).get("waypoints") or [])
+                if isinstance(w, Mapping)
+            ]
+            label = f"transport {wps[0]} -> {wps[1]}" if len(wps) >= 2 else "transport"
+            return _single_transport(res, r, f"{where} (transport)", label)
         if kind in ("mission", "transport", "reconfiguration"):
             return _from_dict(res, r, f"{where} ({kind})")
         raise InvalidInputError(f"{where}: unknown log kind {kind!r}; {_HINT}")
