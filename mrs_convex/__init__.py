@@ -26,6 +26,7 @@ _EXPORTS: dict[str, str] = {
     "InfeasibleError": "exceptions",
     "SolverError": "exceptions",
     "MissionError": "exceptions",
+    "DependencyError": "exceptions",
     "ConvexPolygon": "geometry",
     "Obstacle": "geometry",
     "FormationParams": "params",
@@ -74,6 +75,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .balance import BalanceDecision, RepositionQueue, plan_order, reposition_feasible
     from .events import Event
     from .exceptions import (
+        DependencyError,
         InfeasibleError,
         InvalidInputError,
         MissionError,

@@ -119,6 +119,18 @@ def test_a_velocity_step_slips_dv2_over_2_mu_g() -> None:
     assert report.slip[-1] == pytest.approx(dv**2 / (2 * 0.5 * G), rel=0.03)
 
 
+def test_a_10_m_s_step_drags_the_object_at_mu_g_without_throwing_it_up() -> None:
+    """Coulomb: robots that jump to 10 m/s slide under the object, which accelerates at
+    μ g and stays on them. (MuJoCo's default soft contact would separate the sliding
+    contact at about μ v_t and throw the object up; PhysicsSettings avoids that.)"""
+    dv, T = 10.0, 0.016  # the front robots stay under the object (0.4 + 0.16 < 0.6 m)
+    t = np.arange(0.0, T + 1e-9, DT)
+    report = replay(along_x(FOUR, dv * t, t))
+    expected = dv * t - 0.5 * 0.5 * G * t**2  # robots' path minus the object's
+    assert report.slip[-1] == pytest.approx(expected[-1], rel=0.01)
+    assert not report.lost.any() and np.all(report.drop > -1e-4)
+
+
 def _contact_force(scene: SlabScene, robot: int) -> np.ndarray:
     """(normal, tangential) force magnitudes of one robot's contact with the object, N."""
     import mujoco
