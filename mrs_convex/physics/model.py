@@ -39,8 +39,17 @@ Robot states (:mod:`mrs_convex.physics.record`)
     Robots collide with the object only (not with each other: the kinematic layer keeps
     them apart); environment obstacles are not modelled (the object passes over them).
 Contact
-    Pyramidal friction cone, ``solref`` (0.004, 1), ``noslip_iterations`` 10, time step
-    0.5 ms.
+    Elliptic friction cone, ``impratio`` 1e-5, ``noslip_iterations`` 10, ``solref``
+    (0.004, 1), time step 0.5 ms. MuJoCo's main solver is a convex relaxation of
+    Coulomb friction: a contact sliding at speed v_t acquires a separating normal
+    velocity of about μ v_t, so after the thesis's 0 -> 10 m/s velocity step the default
+    settings (either cone, any ``solref``) throw the object up at about 4 m/s and drag it
+    at about 100 m/s^2 = 20 μ g (measured). With ``impratio`` 1e-5 the main solver's
+    friction is so soft that it only sets the normal forces (non-penetration), and the
+    no-slip pass -- a hard-friction post-solve with those normal forces fixed -- applies
+    Coulomb's law: an object on robots that jump to 10 m/s accelerates at 4.87-4.92 m/s^2
+    (μ g = 4.905) and stays on them; a velocity step Δv slips Δv^2 / (2 μ g) within 1 %;
+    static friction creeps about 1.7 mm/s under a steady 2.5 m/s^2 (tests/test_physics.py).
 """
 
 from __future__ import annotations
@@ -204,6 +213,12 @@ class PhysicsSettings:
         if isinstance(it, bool) or not isinstance(it, int) or it < 0:
             raise InvalidInputError(
                 f"PhysicsSettings.noslip_iterations must be an integer >= 0, got {it!r}"
+            )
+        if it == 0 and self.impratio < 0.1:
+            raise InvalidInputError(
+                f"PhysicsSettings: impratio {self.impratio} leaves friction to the no-slip "
+                "pass, so noslip_iterations must be > 0 (or raise impratio to MuJoCo's "
+                "soft friction, 1.0)"
             )
         if self.cone not in ("pyramidal", "elliptic"):
             raise InvalidInputError(

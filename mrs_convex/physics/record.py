@@ -231,10 +231,3 @@ class MotionRecord:
     def polygon_at(self, k: int) -> ConvexPolygon:
         """The object where the formation carries it at sample ``k``."""
         return self.polygon.translated(self.carried[k] - self.carried[0])
-
-    def stage_of(self, k: int) -> int:
-        """Index of the stage that sample ``k`` belongs to (a boundary sample: the later)."""
-        for i in range(len(self.stages) - 1, -1, -1):
-            if self.stages[i].start <= k:
-                return i
-        return 0
