@@ -268,6 +268,8 @@ def test_a_stage_without_per_step_arrays_is_named(mission) -> None:
         motion_record({"scenario": {}, "kind": "formation", "result": {}})
     with pytest.raises(InvalidInputError, match="not a log of mrs_convex"):
         motion_record({"answer": 42})
+    with pytest.raises(InvalidInputError, match=r"--seed 7 --export 3 --out DIR"):
+        motion_record({"index": 3, "seed": 7, "safety": True, "status": "success"})
 
 
 def test_without_mujoco_the_error_says_how_to_install(monkeypatch) -> None:

@@ -384,6 +384,13 @@ def _from_dict(d: Mapping[str, Any], r: float | None, where: str) -> MotionRecor
         return _single_reconfiguration(d, r, where)
     if "polygon0" in d or "centroid" in d:
         return _single_transport(d, r, where)
+    if {"index", "seed", "safety"} <= set(d):  # one line of a campaign's results.jsonl
+        raise InvalidInputError(
+            f"{where}: a campaign result (mission {d['index']}, seed {d['seed']}) holds no "
+            "per-step motion; export the mission with `mrs-convex campaign --seed "
+            f"{d['seed']} --export {d['index']} --out DIR`, run it with `mrs-convex "
+            "simulate`, and replay that log.json"
+        )
     keys = sorted(str(k) for k in d)[:12]
     raise InvalidInputError(
         f"{where}: not a log of mrs_convex (expected the log.json of `mrs-convex simulate`, "
