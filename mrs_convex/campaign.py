@@ -30,6 +30,7 @@ message -- never lost, never fatal to the campaign.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import json
 import logging
 import math
@@ -39,6 +40,7 @@ import time
 import traceback
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +62,7 @@ __all__ = [
     "failure_class",
     "format_summary",
     "generate_mission",
+    "iter_records",
     "load_records",
     "mission_metrics",
     "plot_campaign",
@@ -86,6 +89,15 @@ SUMMARY_FILE = "summary.json"
 
 #: How long to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = "10s"
+
+#: Process pools in a row that may die before one finishes a mission (then: CampaignError).
+POOL_RESTART_LIMIT = 5
+
+#: Fewest missions kept in flight on a Dask cluster (default ``max_in_flight``).
+DASK_MIN_IN_FLIGHT = 16
+
+#: How often (s) the Dask backend re-reads the cluster's thread count to size the window.
+DASK_RESIZE_INTERVAL = 30.0
 
 #: Record fields that depend on the machine, not on the mission (left out of comparisons).
 NONDETERMINISTIC_FIELDS = frozenset({"wall_time", "worker"})
@@ -695,6 +707,68 @@ def _default_generator_runner() -> tuple[MissionGenerator, MissionRunner]:
 # ---------------------------------------------------------------------------------------
 
 
+def _parse_line(line: str, lineno: int, last: bool, path: Path) -> dict[str, Any] | None:
+    """One line of ``results.jsonl`` as a record; ``None`` for a blank or torn last line."""
+    if not line.strip():
+        return None
+    try:
+        rec = json.loads(line)
+        int(rec["index"]), str(rec["safety"])
+    except (ValueError, KeyError, TypeError) as exc:
+        if last:
+            logger.warning("%s: ignoring a torn last line (interrupted write)", path)
+            return None
+        raise InvalidInputError(
+            f"{path}: line {lineno} is not a campaign record ({exc}); remove it or use a new DIR"
+        ) from exc
+    return rec
+
+
+def _results_path(path: str | os.PathLike[str]) -> Path:
+    p = Path(path)
+    return p / RESULTS_FILE if p.is_dir() else p
+
+
+def iter_records(path: str | os.PathLike[str]) -> Iterator[dict[str, Any]]:
+    """Stream the lines of a ``results.jsonl`` file as records, in file order.
+
+    Reads one line at a time (memory does not grow with the file). Unlike
+    :func:`load_records`, a pair that was rerun (a dead worker's record, then the
+    mission's) appears once per line here.
+
+    Parameters
+    ----------
+    path
+        The JSON-lines file, or the campaign directory holding ``results.jsonl``.
+
+    Yields
+    ------
+    dict
+        One record per non-blank line; a torn last line (an interrupted write) is skipped.
+
+    Raises
+    ------
+    InvalidInputError
+        If a line other than the last is not a JSON object with ``index`` and ``safety``.
+    """
+    p = _results_path(path)
+    if not p.exists():
+        return
+    with p.open(encoding="utf-8") as fh:
+        prev: str | None = None
+        lineno = 0
+        for lineno, line in enumerate(fh, start=1):
+            if prev is not None:
+                rec = _parse_line(prev, lineno - 1, False, p)
+                if rec is not None:
+                    yield rec
+            prev = line
+        if prev is not None:
+            rec = _parse_line(prev, lineno, True, p)
+            if rec is not None:
+                yield rec
+
+
 def load_records(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Read a ``results.jsonl`` file; a torn last line (an interrupted write) is ignored.
 
@@ -707,66 +781,201 @@ def load_records(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     -------
     list of dict
         The records, in file order; a later record for the same ``(index, safety)``
-        replaces an earlier one.
+        replaces an earlier one. (The whole file is held in memory: for a large campaign
+        use :func:`iter_records` or the summary.)
 
     Raises
     ------
     InvalidInputError
         If a line other than the last is not a JSON object with ``index`` and ``safety``.
     """
-    p = Path(path)
-    if p.is_dir():
-        p = p / RESULTS_FILE
-    if not p.exists():
-        return []
-    lines = p.read_text(encoding="utf-8").splitlines()
     records: dict[tuple[int, str], dict[str, Any]] = {}
-    for lineno, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line)
-            key = (int(rec["index"]), str(rec["safety"]))
-        except (ValueError, KeyError, TypeError) as exc:
-            if lineno == len(lines):
-                logger.warning("%s: ignoring a torn last line (interrupted write)", p)
-                continue
-            raise InvalidInputError(
-                f"{p}: line {lineno} is not a campaign record ({exc}); remove it or use a new DIR"
-            ) from exc
-        records[key] = rec
+    for rec in iter_records(path):
+        records[(int(rec["index"]), str(rec["safety"]))] = rec
     return list(records.values())
+
+
+def _is_final(rec: Mapping[str, Any]) -> bool:
+    """Whether a record settles its pair (a dead worker's record does not: rerun it)."""
+    return not (rec.get("error") or {}).get("infrastructure")
+
+
+@dataclass
+class _Ledger:
+    """What ``results.jsonl`` holds, in a few bytes per line (one streaming pass).
+
+    ``done[s]`` are the sorted indices of setting ``s`` whose last record is final;
+    ``keep[j]`` says whether line ``j`` (counting records only) is the last record of its
+    pair -- the one :func:`load_records` keeps; ``seeds`` are the campaign seeds seen.
+    """
+
+    done: dict[str, NDArray[np.int64]]
+    keep: NDArray[np.bool_]
+    seeds: set[int]
+
+    @classmethod
+    def scan(cls, path: Path) -> _Ledger:
+        import array
+
+        codes = {s: k for k, s in enumerate(("on", "off"))}
+        index, setting, final = array.array("q"), array.array("b"), array.array("b")
+        seeds: set[int] = set()
+        for rec in iter_records(path):
+            index.append(int(rec["index"]))
+            setting.append(codes.get(str(rec["safety"]), -1))
+            final.append(_is_final(rec))
+            if rec.get("seed") is not None:
+                seeds.add(int(rec["seed"]))
+        idx = np.frombuffer(index, dtype=np.int64) if index else np.zeros(0, np.int64)
+        code = np.frombuffer(setting, dtype=np.int8) if setting else np.zeros(0, np.int8)
+        fin = np.frombuffer(final, dtype=np.int8).astype(bool) if final else np.zeros(0, bool)
+        keep = np.zeros(idx.size, dtype=bool)
+        done: dict[str, NDArray[np.int64]] = {}
+        if idx.size:
+            key = idx * 4 + (code.astype(np.int64) + 1)  # one integer per (index, setting)
+            _, first_rev = np.unique(key[::-1], return_index=True)
+            keep[idx.size - 1 - first_rev] = True  # the last line of each pair
+        for s, k in codes.items():
+            sel = keep & (code == k) & fin
+            done[s] = np.sort(idx[sel])
+        return cls(done, keep, seeds)
 
 
 def _open_results(path: Path) -> Any:
     """Open ``results.jsonl`` for appending, first cutting a torn last line (no newline)."""
     if path.exists():
         with path.open("rb+") as fh:
-            data = fh.read()
-            if data and not data.endswith(b"\n"):
-                cut = data.rfind(b"\n") + 1
-                fh.seek(cut)
-                fh.truncate()
+            size = fh.seek(0, os.SEEK_END)
+            if size:
+                # find the last newline by reading backwards in blocks (the file may be huge)
+                pos, cut = size, 0
+                fh.seek(size - 1)
+                if fh.read(1) != b"\n":
+                    while pos > 0:
+                        start = max(0, pos - 65536)
+                        fh.seek(start)
+                        block = fh.read(pos - start)
+                        nl = block.rfind(b"\n")
+                        if nl >= 0:
+                            cut = start + nl + 1
+                            break
+                        pos = start
+                    fh.seek(cut)
+                    fh.truncate()
     return path.open("a", encoding="utf-8")
 
 
 # ---------------------------------------------------------------------------------------
-# Executors
+# Tasks and executors: a lazy task stream, a bounded number of missions in flight
 # ---------------------------------------------------------------------------------------
 
 
-def _iter_local(tasks: Sequence[MissionTask], workers: int) -> Iterator[dict[str, Any]]:
-    """Records of ``tasks`` as they finish, from a process pool (or in-process if 0)."""
+def _pending_tasks(
+    seed: int,
+    n_missions: int,
+    settings: Sequence[str],
+    done: Mapping[str, NDArray[np.int64]],
+    generator: MissionGenerator,
+    runner: MissionRunner,
+    log_level: int | None,
+) -> Iterator[MissionTask]:
+    """The ``(index, safety)`` pairs still to run, generated one at a time.
+
+    Index-major (mission 0 with every setting, then mission 1, ...), so an interrupted
+    ``safety="both"`` campaign holds both settings of the missions it finished. ``done[s]``
+    (sorted) is walked alongside the indices: O(1) memory beyond it.
+    """
+    pos = dict.fromkeys(settings, 0)
+    for i in range(n_missions):
+        for s in settings:
+            d, p = done[s], pos[s]
+            while p < d.size and d[p] < i:
+                p += 1
+            pos[s] = p
+            if p < d.size and d[p] == i:
+                continue
+            yield MissionTask(seed, i, s, generator, runner, log_level)
+
+
+def _take(tasks: Iterator[MissionTask], k: int) -> list[MissionTask]:
+    """Up to ``k`` next tasks of the stream."""
+    out = []
+    for _ in range(k):
+        t = next(tasks, None)
+        if t is None:
+            break
+        out.append(t)
+    return out
+
+
+def _ignore_sigint() -> None:
+    """Pool-worker initializer: Ctrl-C is the parent's to handle (it stops the workers)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _iter_local(
+    tasks: Iterator[MissionTask], workers: int, max_in_flight: int | None = None
+) -> Iterator[dict[str, Any]]:
+    """Records of ``tasks`` as they finish, from a process pool (or in-process if 0).
+
+    At most ``max_in_flight`` (default ``2 * workers``) tasks are submitted at a time;
+    each finished one is replaced by the next of the stream. A worker that dies (killed,
+    out of memory) breaks the pool: the missions it held are recorded as infrastructure
+    errors (rerun on resume) and a fresh pool takes the rest -- unless
+    :data:`POOL_RESTART_LIMIT` pools in a row die without finishing a mission, which
+    raises :class:`CampaignError`. If the stream is abandoned (Ctrl-C, an error while
+    writing), queued tasks are cancelled and the workers terminated at once: their
+    running missions are not recorded, and a resume reruns them.
+    """
     if workers == 0:
         for task in tasks:
             yield evaluate_mission(task)
         return
-    pool = cf.ProcessPoolExecutor(max_workers=workers)
+    limit = max_in_flight or 2 * workers
+
+    def new_pool() -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+
+    pool = new_pool()
+    pending: dict[cf.Future[dict[str, Any]], MissionTask] = {}
+    dead_pools = 0  # pools in a row that died without finishing a mission
     try:
-        futures = {pool.submit(evaluate_mission, t): t for t in tasks}
-        for fut in cf.as_completed(futures):
-            yield _result_or_error(futures[fut], fut)
+        while True:
+            for t in _take(tasks, limit - len(pending)):
+                try:
+                    fut = pool.submit(evaluate_mission, t)
+                except BrokenProcessPool:  # its futures already hold the error
+                    dead_pools += 1
+                    if dead_pools >= POOL_RESTART_LIMIT:
+                        raise CampaignError(
+                            f"{dead_pools} process pools in a row lost their workers "
+                            "before finishing a mission; see the error records in "
+                            f"{RESULTS_FILE}"
+                        ) from None
+                    pool.shutdown(wait=True)
+                    pool = new_pool()
+                    fut = pool.submit(evaluate_mission, t)
+                pending[fut] = t
+            if not pending:
+                return
+            finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                rec = _result_or_error(pending.pop(fut), fut)
+                if not (rec.get("error") or {}).get("infrastructure"):
+                    dead_pools = 0
+                yield rec
     finally:
+        if pending:  # abandoned: do not wait for the running missions
+            for fut in pending:
+                fut.cancel()
+            stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+            if stop is not None:
+                stop()
+            else:
+                for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                    proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -824,21 +1033,57 @@ def _dask_client(scheduler: Any) -> tuple[Any, bool]:
         ) from exc
 
 
-def _iter_dask(tasks: Sequence[MissionTask], client: Any, owned: bool) -> Iterator[dict[str, Any]]:
-    """Records of ``tasks`` as they finish on a Dask cluster (closes ``client`` if owned)."""
+def _dask_limit(client: Any, max_in_flight: int | None) -> int:
+    """Tasks in flight on a cluster: ``max_in_flight``, else 2 per worker thread (>= 16)."""
+    if max_in_flight:
+        return max_in_flight
+    try:
+        threads = sum(client.nthreads().values())
+    except Exception:  # an answer-less scheduler: the floor
+        threads = 0
+    return max(2 * threads, DASK_MIN_IN_FLIGHT)
+
+
+def _iter_dask(
+    tasks: Iterator[MissionTask], client: Any, owned: bool, max_in_flight: int | None = None
+) -> Iterator[dict[str, Any]]:
+    """Records of ``tasks`` as they finish on a Dask cluster (closes ``client`` if owned).
+
+    A bounded number of futures is held (see :func:`_dask_limit`, re-read every
+    :data:`DASK_RESIZE_INTERVAL` seconds so a cluster that grows gets more work); each
+    finished one is released and replaced by the next task. ``as_completed`` is bound to
+    this client's event loop: the client is not made the process default (a library must
+    not change its caller's default client).
+    """
     from dask.distributed import as_completed
 
-    try:
-        futures = {}
-        for t in tasks:
+    pending: dict[str, tuple[MissionTask, Any]] = {}
+    done_iter = as_completed(loop=client.loop)
+
+    def submit(batch: list[MissionTask]) -> None:
+        for t in batch:
             fut = client.submit(
                 evaluate_mission, t, pure=False, key=f"mrs-mission-{t.seed}-{t.index}-{t.safety}"
             )
-            futures[fut.key] = (t, fut)
-        for fut in as_completed([f for _, f in futures.values()]):
-            yield _result_or_error(futures[fut.key][0], fut)
+            pending[fut.key] = (t, fut)
+            done_iter.add(fut)
+
+    try:
+        limit, checked = _dask_limit(client, max_in_flight), time.monotonic()
+        submit(_take(tasks, limit))
+        for fut in done_iter:
+            task, _ = pending.pop(fut.key)
+            yield _result_or_error(task, fut)
             fut.release()
+            if max_in_flight is None and time.monotonic() - checked > DASK_RESIZE_INTERVAL:
+                limit, checked = _dask_limit(client, None), time.monotonic()
+            submit(_take(tasks, limit - len(pending)))
     finally:
+        if pending:  # abandoned: cancel what is queued or running on the cluster
+            try:
+                client.cancel([f for _, f in pending.values()])
+            except Exception as exc:  # the cluster is already gone: nothing to cancel
+                logger.debug("cancelling %d Dask tasks failed: %s", len(pending), exc)
         if owned:
             client.close()
 
@@ -856,22 +1101,40 @@ class CampaignResult:
     ----------
     out_dir
         The campaign directory (``results.jsonl``, ``summary.json``, plots).
-    records
-        Every record of the campaign (resumed and new), sorted by ``(safety, index)``.
     summary
-        :func:`summarize` of ``records``.
+        :func:`summarize` of the campaign's records (aggregated while streaming the file).
     ran, skipped
         How many ``(index, safety)`` pairs ran now, and how many were already on disk.
     plots
         Paths of the figures written (empty with ``plots=False``).
+    n_missions, settings
+        The campaign's size and safety settings (which records :attr:`records` selects).
     """
 
     out_dir: Path
-    records: list[dict[str, Any]]
     summary: dict[str, Any]
     ran: int
     skipped: int
     plots: list[Path] = field(default_factory=list)
+    n_missions: int = 0
+    settings: tuple[str, ...] = ("on", "off")
+
+    @functools.cached_property
+    def records(self) -> list[dict[str, Any]]:
+        """Every record of the campaign (resumed and new), sorted by ``(safety, index)``.
+
+        Read from ``results.jsonl`` on first access (not held by :func:`run_campaign`,
+        whose memory does not grow with the number of missions): for a very large
+        campaign prefer :attr:`summary` or :func:`iter_records`.
+        """
+        settings = self.settings
+        records = [
+            r
+            for r in load_records(self.out_dir / RESULTS_FILE)
+            if r["safety"] in settings and int(r["index"]) < self.n_missions
+        ]
+        records.sort(key=lambda r: (settings.index(r["safety"]), r["index"]))
+        return records
 
 
 def _check_int(name: str, value: Any, low: int) -> int:
@@ -894,8 +1157,17 @@ def run_campaign(
     plots: bool = True,
     resume: bool = True,
     quiet: bool = True,
+    max_in_flight: int | None = None,
 ) -> CampaignResult:
     """Run a Monte Carlo fault campaign (ch. 5's mission, randomised) and aggregate it.
+
+    The campaign streams: the ``(index, safety)`` pairs are generated one at a time
+    (index-major: every setting of mission 0, then of mission 1, ...), at most
+    ``max_in_flight`` of them are submitted to the executor at once, each record is
+    appended to ``results.jsonl`` as its mission ends, and the summary is aggregated by
+    reading that file line by line. Memory therefore does not grow with ``n_missions``
+    (a few bytes per finished mission remain: the resume ledger and the margin values
+    behind the summary's percentiles; see ``mrs-convex bench campaign-memory``).
 
     Parameters
     ----------
@@ -912,7 +1184,9 @@ def run_campaign(
         Local process-pool size (default: ``os.cpu_count()``); 0 runs in this process.
         Ignored with ``scheduler``.
     scheduler
-        Address of an existing Dask scheduler, or a :class:`dask.distributed.Client`.
+        Address of an existing Dask scheduler (``"tcp://host:port"``), or a
+        :class:`dask.distributed.Client`. An address gets a client of its own, closed at
+        the end and never made the process's default client.
     generator
         ``(seed, index) -> spec``; default :func:`mrs_convex.campaign.generate_mission`.
         Must be a module-level function (it is pickled by reference).
@@ -930,6 +1204,10 @@ def run_campaign(
     quiet
         Keep the missions' own log messages below ERROR quiet (their outcome is in the
         records); ``False`` leaves the logging configuration alone.
+    max_in_flight
+        Most missions submitted at once (queued or running). Default: ``2 * workers`` for
+        the process pool; on Dask, twice the cluster's worker threads, at least
+        :data:`DASK_MIN_IN_FLIGHT`, re-read every :data:`DASK_RESIZE_INTERVAL` s.
 
     Returns
     -------
@@ -941,6 +1219,10 @@ def run_campaign(
         On a bad argument (naming it), or a corrupt results file.
     CampaignError
         If Dask is needed but missing, or the scheduler cannot be reached.
+    KeyboardInterrupt
+        On Ctrl-C: the records written so far stay in ``results.jsonl`` (whole lines),
+        queued missions are cancelled and the pool's workers stopped at once; a rerun
+        with the same arguments resumes.
     """
     n_missions = _check_int("n_missions", n_missions, 1)
     seed = _check_int("seed", seed, 0)
@@ -949,6 +1231,8 @@ def run_campaign(
     if workers is None:
         workers = os.cpu_count() or 1
     workers = _check_int("workers", workers, 0)
+    if max_in_flight is not None:
+        max_in_flight = _check_int("max_in_flight", max_in_flight, 1)
     if generator is None or runner is None:
         defaults = _default_generator_runner()
         generator = generator or defaults[0]
@@ -965,42 +1249,42 @@ def run_campaign(
     results_path = out / RESULTS_FILE
     if not resume and results_path.exists():
         results_path.unlink()
-    previous = load_records(results_path)
-    seeds_on_disk = {int(r.get("seed", seed)) for r in previous}
-    if seeds_on_disk - {seed}:
+    ledger = _Ledger.scan(results_path)
+    if ledger.seeds - {seed}:
         raise InvalidInputError(
-            f"{results_path} holds a campaign with seed(s) {sorted(seeds_on_disk)}, not "
+            f"{results_path} holds a campaign with seed(s) {sorted(ledger.seeds)}, not "
             f"{seed}; use another out_dir or resume=False"
         )
-    done = {
-        (int(r["index"]), str(r["safety"]))
-        for r in previous
-        if not (r.get("error") or {}).get("infrastructure")
-    }
     settings = SAFETY_SETTINGS[safety]
-    tasks = [
-        MissionTask(seed, i, s, generator, runner, logging.ERROR if quiet else None)
-        for s in settings
-        for i in range(n_missions)
-        if (i, s) not in done
-    ]
-    skipped = len(settings) * n_missions - len(tasks)
+    skipped = sum(int(np.count_nonzero(ledger.done[s] < n_missions)) for s in settings)
+    todo = len(settings) * n_missions - skipped
     if skipped:
         logger.info("resuming %s: %d mission(s) already done", results_path, skipped)
 
-    new: list[dict[str, Any]] = []
-    if tasks:
+    ran = 0
+    if todo:
+        tasks = _pending_tasks(
+            seed,
+            n_missions,
+            settings,
+            ledger.done,
+            generator,
+            runner,
+            logging.ERROR if quiet else None,
+        )
+        del ledger
+        stream: Iterator[dict[str, Any]]
         if scheduler is not None:  # connect first: no results file for an unusable cluster
-            stream = _iter_dask(tasks, *_dask_client(scheduler))
+            stream = _iter_dask(tasks, *_dask_client(scheduler), max_in_flight)
         else:
-            stream = _iter_local(tasks, workers)
-        bar = _progress(len(tasks), progress)
+            stream = _iter_local(tasks, workers, max_in_flight)
+        bar = _progress(todo, progress)
         try:
             with _open_results(results_path) as fh:
                 for rec in stream:
                     fh.write(json.dumps(rec, sort_keys=True) + "\n")
                     fh.flush()
-                    new.append(rec)
+                    ran += 1
                     bar.update(1)
                     if rec["status"] == "error":
                         bar.write(
@@ -1008,22 +1292,40 @@ def run_campaign(
                             f"{rec['error']['type']}: {rec['error']['message']}"
                         )
         finally:
+            stream.close()  # an abandoned stream stops its workers now, not at exit
             bar.close()
-    wanted = {(i, s) for s in settings for i in range(n_missions)}
-    records = [r for r in load_records(results_path) if (r["index"], r["safety"]) in wanted]
-    records.sort(key=lambda r: (settings.index(r["safety"]), r["index"]))
-    summary = summarize(records)
+    stats = _summarize_file(results_path, n_missions, settings)
+    summary = {"settings": {s: st.result() for s, st in stats.items()}}
     summary["campaign"] = {
         "n_missions": n_missions,
         "seed": seed,
         "safety": list(settings),
         "backend": "dask" if scheduler is not None else f"process pool ({workers} workers)",
-        "ran": len(new),
+        "ran": ran,
         "skipped": skipped,
     }
     write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True) + "\n")
-    figures = plot_campaign(records, out) if plots and records else []
-    return CampaignResult(out, records, summary, len(new), skipped, figures)
+    figures = _plot_stats(stats, out) if plots and stats else []
+    return CampaignResult(out, summary, ran, skipped, figures, n_missions, settings)
+
+
+def _summarize_file(
+    path: Path, n_missions: int, settings: Sequence[str]
+) -> dict[str, _SettingStats]:
+    """Aggregate the campaign's records in ``path`` in two streaming passes.
+
+    The first pass (:class:`_Ledger`) finds the last record of each pair, the second
+    aggregates those with ``index < n_missions`` and a safety setting in ``settings``
+    -- the records :func:`load_records` would keep, without holding them.
+    """
+    keep = _Ledger.scan(path).keep
+    stats = {s: _SettingStats() for s in ("on", "off") if s in settings}
+    for j, rec in enumerate(iter_records(path)):
+        if j < keep.size and keep[j] and int(rec["index"]) < n_missions:
+            st = stats.get(str(rec["safety"]))
+            if st is not None:
+                st.add(rec)
+    return {s: st for s, st in stats.items() if st.n}
 
 
 def _save_figure(fig: Any, path: Path) -> None:
@@ -1089,71 +1391,122 @@ def _stats(values: Sequence[float]) -> dict[str, float | None]:
     )
 
 
-def _summarize_setting(rs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    n = len(rs)
-    status = Counter(r["status"] for r in rs)
-    feasible = [r for r in rs if not r.get("expected_failure")]
-    expected = [r for r in rs if r.get("expected_failure")]
-    wall = [r["wall_time"] for r in rs if r.get("wall_time") is not None]
+class _SettingStats:
+    """Running aggregate of one safety setting's records (what :func:`summarize` reports).
 
-    def count(key: str) -> dict[str, int]:
+    Counts are kept as integers; the four per-mission values behind the percentiles
+    (three minimum margins, the wall time) as ``array('d')``: 32 bytes per mission
+    instead of the ~2 kB of a record.
+    """
+
+    _COUNTED = ("collision_steps", "outside_steps", "balance_loss_steps")
+    _MARGINS = ("min_clearance", "min_boundary", "min_balance")
+
+    def __init__(self) -> None:
+        import array
+
+        self.n = 0
+        self.status: Counter[str] = Counter()
+        self.feasible = self.feasible_success = 0
+        self.expected = self.expected_clean = self.expected_success = 0
+        self.counted = {k: [0, 0] for k in self._COUNTED}  # [missions, steps]
+        self.formation = [0, 0]  # [missions, total]
+        self.interventions = 0
+        self.margins = {k: array.array("d") for k in self._MARGINS}
+        self.wall = array.array("d")
+        self.by_robots: dict[int, list[int]] = {}  # n -> [missions, successes]
+        self.reasons: Counter[str] = Counter()
+        self.error_types: Counter[Any] = Counter()
+
+    def add(self, r: Mapping[str, Any]) -> None:
+        """Count one record."""
+        status = r["status"]
+        self.n += 1
+        self.status[status] += 1
+        if r.get("expected_failure"):
+            self.expected += 1
+            err = r.get("error") or {}
+            if status == "failure" or (status == "error" and err.get("package_error")):
+                self.expected_clean += 1
+            self.expected_success += status == "success"
+        else:
+            self.feasible += 1
+            self.feasible_success += status == "success"
+        for key in self._COUNTED:
+            v = r.get(key) or 0
+            self.counted[key][0] += v > 0
+            self.counted[key][1] += int(v)
+        f = r.get("formation_failures") or 0
+        self.formation[0] += f > 0
+        self.formation[1] += int(f)
+        self.interventions += int(r.get("safety_interventions") or 0)
+        for key in self._MARGINS:
+            if r.get(key) is not None:
+                self.margins[key].append(float(r[key]))
+        if r.get("wall_time") is not None:
+            self.wall.append(float(r["wall_time"]))
+        if r.get("n_robots") is not None:
+            g = self.by_robots.setdefault(int(r["n_robots"]), [0, 0])
+            g[0] += 1
+            g[1] += status == "success"
+        if status == "failure":
+            self.reasons[failure_class(r["failure"])] += 1
+        if status == "error":
+            self.error_types[(r.get("error") or {}).get("type")] += 1
+
+    def result(self) -> dict[str, Any]:
+        """The setting's summary (see :func:`summarize`)."""
+        n, status, wall = self.n, self.status, np.asarray(self.wall, dtype=float)
         return {
-            "missions": sum(1 for r in rs if (r.get(key) or 0) > 0),
-            "steps": int(sum(r.get(key) or 0 for r in rs)),
+            "missions": n,
+            "success": status.get("success", 0),
+            "failure": status.get("failure", 0),
+            "error": status.get("error", 0),
+            "success_rate": status.get("success", 0) / n if n else None,
+            "feasible_missions": self.feasible,
+            "feasible_success_rate": (
+                self.feasible_success / self.feasible if self.feasible else None
+            ),
+            "expected_failures": {
+                "missions": self.expected,
+                "failed_cleanly": self.expected_clean,
+                "succeeded": self.expected_success,
+            },
+            "collisions": self._count("collision_steps"),
+            "outside_object": self._count("outside_steps"),
+            "balance_losses": self._count("balance_loss_steps"),
+            "formation_failures": {"missions": self.formation[0], "total": self.formation[1]},
+            "safety_interventions": self.interventions,
+            "min_clearance": _stats(self.margins["min_clearance"]),
+            "min_boundary": _stats(self.margins["min_boundary"]),
+            "min_balance": _stats(self.margins["min_balance"]),
+            "failure_reasons": dict(self.reasons.most_common()),
+            "error_types": dict(self.error_types),
+            "wall_time": {
+                "total": float(sum(self.wall)),
+                "mean": float(np.mean(wall)) if wall.size else None,
+                "median": float(np.median(wall)) if wall.size else None,
+                "max": float(wall.max()) if wall.size else None,
+            },
+            "success_by_robots": {
+                str(k): {"missions": m, "success": ok, "rate": ok / m}
+                for k, (m, ok) in sorted(self.by_robots.items())
+            },
         }
 
-    by_robots: dict[str, dict[str, Any]] = {}
-    for nr in sorted({r["n_robots"] for r in rs if r.get("n_robots") is not None}):
-        group = [r for r in rs if r.get("n_robots") == nr]
-        ok = sum(1 for r in group if r["status"] == "success")
-        by_robots[str(nr)] = {"missions": len(group), "success": ok, "rate": ok / len(group)}
-    reasons = Counter(failure_class(r["failure"]) for r in rs if r["status"] == "failure")
+    def _count(self, key: str) -> dict[str, int]:
+        missions, steps = self.counted[key]
+        return {"missions": int(missions), "steps": int(steps)}
 
-    return {
-        "missions": n,
-        "success": status.get("success", 0),
-        "failure": status.get("failure", 0),
-        "error": status.get("error", 0),
-        "success_rate": status.get("success", 0) / n if n else None,
-        "feasible_missions": len(feasible),
-        "feasible_success_rate": (
-            sum(1 for r in feasible if r["status"] == "success") / len(feasible)
-            if feasible
-            else None
-        ),
-        "expected_failures": {
-            "missions": len(expected),
-            "failed_cleanly": sum(
-                1
-                for r in expected
-                if r["status"] == "failure"
-                or (r["status"] == "error" and (r.get("error") or {}).get("package_error"))
-            ),
-            "succeeded": sum(1 for r in expected if r["status"] == "success"),
-        },
-        "collisions": count("collision_steps"),
-        "outside_object": count("outside_steps"),
-        "balance_losses": count("balance_loss_steps"),
-        "formation_failures": {
-            "missions": sum(1 for r in rs if (r.get("formation_failures") or 0) > 0),
-            "total": int(sum(r.get("formation_failures") or 0 for r in rs)),
-        },
-        "safety_interventions": int(sum(r.get("safety_interventions") or 0 for r in rs)),
-        "min_clearance": _stats([r.get("min_clearance") for r in rs]),
-        "min_boundary": _stats([r.get("min_boundary") for r in rs]),
-        "min_balance": _stats([r.get("min_balance") for r in rs]),
-        "failure_reasons": dict(reasons.most_common()),
-        "error_types": dict(
-            Counter((r.get("error") or {}).get("type") for r in rs if r["status"] == "error")
-        ),
-        "wall_time": {
-            "total": float(sum(wall)),
-            "mean": float(np.mean(wall)) if wall else None,
-            "median": float(np.median(wall)) if wall else None,
-            "max": float(max(wall)) if wall else None,
-        },
-        "success_by_robots": by_robots,
-    }
+
+def _accumulate(records: Iterable[Mapping[str, Any]]) -> dict[str, _SettingStats]:
+    """Per-setting aggregates of ``records``, in the order on, off (present ones only)."""
+    stats = {s: _SettingStats() for s in ("on", "off")}
+    for r in records:
+        st = stats.get(r["safety"])
+        if st is not None:
+            st.add(r)
+    return {s: st for s, st in stats.items() if st.n}
 
 
 def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
@@ -1168,6 +1521,8 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     statistics of the minimum clearance, boundary and balance margins (m); failure reasons;
     error types; wall time (s); and the success rate by robot count.
 
+    The records are consumed one at a time (any iterable, e.g. :func:`iter_records`).
+
     Parameters
     ----------
     records
@@ -1178,9 +1533,7 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     dict
         ``{"settings": {"on": {...}, "off": {...}}}`` (JSON-able).
     """
-    rs = list(records)
-    order = [s for s in ("on", "off") if any(r["safety"] == s for r in rs)]
-    return {"settings": {s: _summarize_setting([r for r in rs if r["safety"] == s]) for s in order}}
+    return {"settings": {s: st.result() for s, st in _accumulate(records).items()}}
 
 
 def _fmt(value: Any, spec: str = ".3f") -> str:
@@ -1235,14 +1588,14 @@ def format_summary(summary: Mapping[str, Any]) -> str:
 
 
 def plot_campaign(
-    records: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike[str]
+    records: Iterable[Mapping[str, Any]], out_dir: str | os.PathLike[str]
 ) -> list[Path]:
     """Histograms of the minimum margins and success rate by robot count, as PNG files.
 
     Parameters
     ----------
     records
-        Campaign records.
+        Campaign records (consumed one at a time).
     out_dir
         Directory for ``margins.png`` and ``success_by_robots.png``.
 
@@ -1251,13 +1604,17 @@ def plot_campaign(
     list of Path
         The files written.
     """
+    return _plot_stats(_accumulate(records), Path(out_dir))
+
+
+def _plot_stats(stats: Mapping[str, _SettingStats], out: Path) -> list[Path]:
+    """The figures of :func:`plot_campaign` from per-setting aggregates."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    out = Path(out_dir)
-    settings = [s for s in ("on", "off") if any(r["safety"] == s for r in records)]
+    settings = list(stats)
     colors = {"on": "tab:blue", "off": "tab:orange"}
     paths: list[Path] = []
 
@@ -1272,16 +1629,14 @@ def plot_campaign(
         ),
         strict=True,
     ):
-        data = {
-            s: [r[key] for r in records if r["safety"] == s and r.get(key) is not None]
-            for s in settings
-        }
-        allv = [v for vs in data.values() for v in vs]
+        data = {s: np.asarray(stats[s].margins[key], dtype=float) for s in settings}
+        allv = [v for v in data.values() if v.size]
         if allv:
-            lo, hi = min(allv), max(allv)
+            lo = min(float(v.min()) for v in allv)
+            hi = max(float(v.max()) for v in allv)
             bins = np.linspace(lo, hi if hi > lo else lo + 1e-3, 31)
             for s in settings:
-                if data[s]:
+                if data[s].size:
                     ax.hist(data[s], bins=bins, alpha=0.55, color=colors[s], label=f"safety {s}")
         ax.axvline(0.0, color="k", lw=0.8, ls="--")
         ax.set_title(title, fontsize=9)
@@ -1292,11 +1647,10 @@ def plot_campaign(
     _save_figure(fig, paths[-1])
     plt.close(fig)
 
-    summary = summarize(records)["settings"]
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     width = 0.8 / max(len(settings), 1)
     for j, s in enumerate(settings):
-        groups = summary[s]["success_by_robots"]
+        groups = stats[s].result()["success_by_robots"]
         xs = np.array([int(k) for k in groups], dtype=float)
         ax.bar(
             xs + (j - (len(settings) - 1) / 2) * width,
