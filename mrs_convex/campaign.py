@@ -780,9 +780,9 @@ def load_records(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     Returns
     -------
     list of dict
-        The records, in file order; a later record for the same ``(index, safety)``
-        replaces an earlier one. (The whole file is held in memory: for a large campaign
-        use :func:`iter_records` or the summary.)
+        The records in file order of each pair's last line: a later record for the same
+        ``(index, safety)`` replaces an earlier one. (The whole file is held in memory:
+        for a large campaign use :func:`iter_records` or the summary.)
 
     Raises
     ------
@@ -791,7 +791,9 @@ def load_records(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """
     records: dict[tuple[int, str], dict[str, Any]] = {}
     for rec in iter_records(path):
-        records[(int(rec["index"]), str(rec["safety"]))] = rec
+        key = (int(rec["index"]), str(rec["safety"]))
+        records.pop(key, None)  # a pair sits where its last record is (as the summary reads)
+        records[key] = rec
     return list(records.values())
 
 

@@ -330,6 +330,14 @@ def _add_campaign(sub: Any) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
+        "--max-in-flight",
+        type=int,
+        default=None,
+        metavar="K",
+        help="most missions submitted at once (default: 2 per worker; on Dask 2 per "
+        "worker thread, at least 16)",
+    )
+    p.add_argument(
         "--export",
         type=int,
         default=None,
@@ -353,18 +361,26 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         return 0
     if args.missions is None:
         raise CliError("--missions N is required (unless --export INDEX)")
-    result = campaign.run_campaign(
-        args.missions,
-        args.seed,
-        out,
-        safety=args.safety,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        progress=not args.no_progress,
-        plots=not args.no_plots,
-        resume=not args.fresh,
-        quiet=args.verbose == 0,
-    )
+    try:
+        result = campaign.run_campaign(
+            args.missions,
+            args.seed,
+            out,
+            safety=args.safety,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.no_progress,
+            plots=not args.no_plots,
+            resume=not args.fresh,
+            quiet=args.verbose == 0,
+            max_in_flight=args.max_in_flight,
+        )
+    except KeyboardInterrupt:
+        sys.stderr.write(
+            f"mrs-convex campaign: interrupted; the finished missions are in "
+            f"{out / campaign.RESULTS_FILE} (rerun the same command to resume)\n"
+        )
+        return 130
     sys.stdout.write(campaign.format_summary(result.summary) + "\n")
     sys.stdout.write(
         f"ran {result.ran}, resumed {result.skipped}; wrote {out / campaign.RESULTS_FILE}, "
@@ -666,6 +682,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"mrs-convex {args.command}: interrupted\n")
+        return 130
     except (CliError, MrsConvexError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"mrs-convex {args.command}: error: {msg}\n")

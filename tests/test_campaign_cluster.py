@@ -145,9 +145,7 @@ def test_cli_campaign_on_a_standalone_cluster_gives_the_pool_results(dask_cluste
         "--no-progress",
         "--no-plots",
     ]
-    run = subprocess.run(
-        cmd, env=_env(), cwd=tmp_path, capture_output=True, text=True, timeout=120
-    )
+    run = subprocess.run(cmd, env=_env(), cwd=tmp_path, capture_output=True, text=True, timeout=120)
     logs = "\n".join(p.read_text(errors="replace") for p in dask_cluster["logs"].iterdir())
     assert run.returncode == 0, f"{run.stdout}\n{run.stderr}\n--- cluster ---\n{logs}"
     assert "Traceback" not in run.stderr
