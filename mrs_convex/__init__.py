@@ -9,14 +9,24 @@ command through a QP safety layer.
 
 Public names are imported lazily, so ``import mrs_convex`` stays fast and loads cvxpy,
 qpsolvers or matplotlib only when a stage that needs them is used.
+
+The package logs through :mod:`logging` (logger ``"mrs_convex"`` and its children) and
+prints nothing itself: configure logging (e.g. ``logging.basicConfig()``) to see its
+warnings.
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+# A library does not print: without a logging configuration in the application, the
+# package's warnings go nowhere (not to Python's last-resort stderr handler). The
+# ``mrs-convex`` command line configures its own handler (``-v`` for more).
+logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 # public name -> submodule that defines it
 _EXPORTS: dict[str, str] = {

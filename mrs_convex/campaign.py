@@ -196,6 +196,9 @@ class MissionDistribution:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v <= 1):
                 raise InvalidInputError(f"MissionDistribution.{name} must be in [0, 1], got {v!r}")
+        from .params import DEFAULT_MAX_STEPS, check_step_budget
+
+        check_step_budget(self.max_time, self.dt, DEFAULT_MAX_STEPS, "MissionDistribution.max_time")
 
 
 DEFAULT_DISTRIBUTION = MissionDistribution()

@@ -15,8 +15,8 @@ Subcommands
 -----------
 ``solve OBJECT --robots N``
     Optimal formation (thesis Eq. 2.12, or Eq. 3.2 with ``--faulty``).
-``bench formation|safety|all``
-    Backend comparison (see :mod:`mrs_convex.bench`).
+``bench [formation|safety|all|campaign-memory]``
+    Backend comparison (see :mod:`mrs_convex.bench`); the kind defaults to ``all``.
 ``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off]``
     Run a scenario file (mission or one stage): log, figures, GIF, summary.
 ``physics LOG.json --out DIR [--mass KG] [--h M] [--mu MU] [--each-stage]``
@@ -268,8 +268,20 @@ def _add_bench(sub: Any) -> None:
         help="compare solvers and backends on seeded random instances",
         description="Benchmark (not a test): time, quality and feasibility per method and size.",
     )
-    p.add_argument("kind", choices=["formation", "safety", "all"], help="what to benchmark")
-    p.add_argument("--sizes", type=_parse_int_list, default=None, help="robot counts, e.g. 4,12")
+    p.add_argument(
+        "kind",
+        nargs="?",
+        default="all",
+        choices=["formation", "safety", "all", "campaign-memory"],
+        help="what to benchmark (default: all = formation and safety); campaign-memory: "
+        "peak memory of a campaign at 10^3 and 10^5 trivial missions",
+    )
+    p.add_argument(
+        "--sizes",
+        type=_parse_int_list,
+        default=None,
+        help="robot counts, e.g. 4,12 (campaign-memory: mission counts, e.g. 1000,100000)",
+    )
     p.add_argument("--instances", type=int, default=None, help="random instances per size")
     p.add_argument("--quick", action="store_true", help="small run (under a minute)")
     p.add_argument("--seed", type=int, default=0, help="seed of the instances")
@@ -284,6 +296,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.instances is not None and args.instances <= 0:
         raise CliError(f"--instances must be positive, got {args.instances}")
+    if args.kind == "campaign-memory":
+        from .bench.campaign_memory import bench_campaign_memory, format_campaign_memory
+
+        if args.plot:
+            raise CliError("--plot is not available for campaign-memory (use --json)")
+        report = bench_campaign_memory(args.sizes, quick=args.quick)
+        sys.stdout.write(format_campaign_memory(report) + "\n")
+        if args.json:
+            write_atomic(args.json, json.dumps(report, indent=2) + "\n")
+            sys.stdout.write(f"wrote {args.json}\n")
+        return 0
     report = bench.run(
         args.kind, sizes=args.sizes, instances=args.instances, quick=args.quick, seed=args.seed
     )
@@ -399,7 +422,10 @@ def _add_simulate(sub: Any) -> None:
             "ch. 5, or a single stage (formation, reconfiguration, transport). Writes "
             "DIR/log.json, the figures (PNG) and, with --animate, DIR/animation.gif; "
             "prints a summary. The scenario is validated before DIR is created: a bad file "
-            "writes nothing. Exit code 0 on success, 1 if the run failed, 2 on bad input."
+            "writes nothing. DIR holds one run: the files an earlier simulate wrote there "
+            f"(listed in DIR/{MANIFEST}) are replaced or removed; a non-empty DIR without "
+            "that manifest is refused unless --force (its files are then kept). "
+            "Exit code 0 on success, 1 if the run failed, 2 on bad input."
         ),
     )
     p.add_argument("scenario", help="scenario file (TOML)")
@@ -413,6 +439,11 @@ def _add_simulate(sub: Any) -> None:
         "off runs the thesis's IAPF exactly",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help=f"write into a non-empty DIR that has no {MANIFEST} (its files are kept)",
+    )
     p.add_argument("--fps", type=int, default=12, help="frames per second of the GIF")
     p.add_argument("--frames", type=int, default=160, help="most frames in the GIF")
     p.set_defaults(func=cmd_simulate)
@@ -522,6 +553,40 @@ def _summary(run: Any, wall: float, written: Sequence[Path]) -> str:
     return "\n".join(lines)
 
 
+#: The list of files ``simulate`` wrote into its DIR (so the next run can remove them).
+MANIFEST = "manifest.json"
+
+
+def _previous_outputs(out: Path, force: bool) -> list[str]:
+    """Files an earlier ``simulate`` wrote into ``out`` (from its manifest), for removal.
+
+    A DIR that does not exist or is empty has none. A non-empty DIR without a readable
+    manifest holds files the package did not list: refused unless ``force`` (then they
+    are kept). Only plain file names are taken from a manifest (never a path).
+    """
+    if not out.exists() or not any(out.iterdir()):
+        return []
+    try:
+        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        names = data["files"]
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise TypeError("'files' is not a list of names")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        if force:
+            return []
+        raise CliError(
+            f"--out {out} is not empty and holds no {MANIFEST} of an earlier simulate "
+            f"({type(exc).__name__}): choose an empty or new DIR, or pass --force to write "
+            "beside its files"
+        ) from None
+    return [n for n in names if n and n == Path(n).name and n not in (".", "..", MANIFEST)]
+
+
+def _write_manifest(out: Path, names: Sequence[str], scenario: Any) -> None:
+    payload = {"written_by": "mrs-convex simulate", "scenario": scenario, "files": list(names)}
+    write_atomic(out / MANIFEST, json.dumps(payload, indent=2) + "\n")
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``mrs-convex simulate``: validate, run, then write the log, plots and GIF."""
     import time
@@ -536,6 +601,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise CliError(f"--out {out} exists and is not a directory")
     if not out.exists() and not out.parent.exists():
         raise CliError(f"--out {out}: parent directory {out.parent} does not exist")
+    previous = _previous_outputs(out, args.force)  # refused before the run, not after
     safety = None if args.safety is None else args.safety == "on"
     bar = None
     if not args.no_progress:
@@ -571,6 +637,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     out.mkdir(exist_ok=True)
+    # DIR holds one run: the manifest lists old and new files while they are written
+    # (an interrupted write leaves every file listed), then only the new ones.
+    planned = ["log.json", *(f"{stem}.png" for stem in figures)]
+    planned += ["animation.gif"] if args.animate else []
+    planned.append("summary.txt")
+    _write_manifest(out, sorted(set(previous) | set(planned)), str(args.scenario))
     written = [write_atomic(out / "log.json", json.dumps(_json_clean(run.to_dict())) + "\n")]
     for stem, fig in figures.items():
         written.append(plotting.save_figure(fig, out / f"{stem}.png", dpi=150))
@@ -581,6 +653,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - wall0
     text = _summary(run, wall, written)
     write_atomic(out / "summary.txt", text + "\n")
+    for name in sorted(set(previous) - set(planned)):
+        stale = out / name
+        if stale.is_file() or stale.is_symlink():
+            stale.unlink()
+            log.info("removed %s (written by the previous simulate into %s)", stale, out)
+    _write_manifest(out, planned, str(args.scenario))
     sys.stdout.write(text + "\n")
     return 0 if run.success else 1
 

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from .events import Event
 from .exceptions import InfeasibleError, InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin
-from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+from .params import FormationParams, IAPFParams, MotionParams, SafetyParams, check_step_budget
 
 __all__ = [
     "Fault",
@@ -541,9 +541,7 @@ def run_mission(
     motion = motion or MotionParams()
     formation = formation or FormationParams()
     # Spots of a new formation must be reachable under the edge field (Eq. 3.10).
-    reformation = (
-        formation if formation.margin >= formation.r else formation.replace(margin=formation.r)
-    )
+    reformation = formation.for_reconfiguration()
     reposition = reposition or IAPFParams()
     transport_params = transport_params or IAPFParams.transport()
     safety = safety if safety is not None else SafetyParams(enabled=False)
@@ -555,6 +553,8 @@ def run_mission(
         isinstance(max_time, int | float) and math.isfinite(max_time) and max_time > 0
     ):
         raise InvalidInputError(f"max_time must be a finite time > 0 s, got {max_time!r}")
+    if max_time is not None:  # the mission's step budget (each stage's: MotionParams)
+        check_step_budget(max_time, motion.dt, motion.max_steps, "mission max_time")
 
     offset = wps[0].position - polygon.centroid
     poly = polygon.translated(offset)

@@ -24,7 +24,54 @@ from typing import Any, Self
 
 from .exceptions import InvalidInputError
 
-__all__ = ["FormationParams", "IAPFParams", "MotionParams", "SafetyParams"]
+__all__ = [
+    "DEFAULT_MAX_STEPS",
+    "FormationParams",
+    "IAPFParams",
+    "MotionParams",
+    "SafetyParams",
+    "check_step_budget",
+]
+
+#: Default of :attr:`MotionParams.max_steps`: the most explicit-Euler steps one time
+#: limit may ask for (a stage's ``max_time``, or the mission's). The defaults ask for
+#: 15 000 (30 s / 2 ms); a typo such as ``dt = 1e-9`` would ask for 3 x 10^10 and run
+#: for days, so it is refused unless the limit is raised explicitly.
+DEFAULT_MAX_STEPS = 1_000_000
+
+
+def check_step_budget(max_time: float, dt: float, max_steps: int, what: str) -> int:
+    """Steps ``ceil(max_time / dt)`` of a time limit; refuse more than ``max_steps``.
+
+    Parameters
+    ----------
+    max_time, dt
+        The time limit and the integration step, s (both > 0).
+    max_steps
+        The largest step count allowed (:attr:`MotionParams.max_steps`).
+    what
+        Names the limit in the error (``"MotionParams.max_time"``, ``"mission max_time"``).
+
+    Returns
+    -------
+    int
+        The step count.
+
+    Raises
+    ------
+    InvalidInputError
+        If the count exceeds ``max_steps``; the message names dt, max_time, the count
+        and how to raise the limit.
+    """
+    steps = math.ceil(max_time / dt - 1e-9)
+    if steps > max_steps:
+        raise InvalidInputError(
+            f"{what} = {max_time:g} s with dt = {dt:g} s asks for {steps:,} integration "
+            f"steps, more than max_steps = {max_steps:,}; check dt and max_time, or raise "
+            f"the limit explicitly (MotionParams(max_steps=...), [motion] max_steps in a "
+            f"scenario file)"
+        )
+    return steps
 
 
 def _check_positive(obj: Any, *names: str, allow_zero: bool = False) -> None:
@@ -83,6 +130,19 @@ class FormationParams(_Params):
     def __post_init__(self) -> None:
         _check_positive(self, "d_r", "r")
         _check_positive(self, "w", "margin", allow_zero=True)
+
+    def for_reconfiguration(self) -> FormationParams:
+        """The parameters of a new formation (Eq. 3.2): ``margin`` raised to at least ``r``.
+
+        The one rule for the reconfiguration stage, used by :func:`run_mission`,
+        scenario files (``kind = "reconfiguration"`` and ``"mission"``) and the default of
+        :func:`~mrs_convex.reposition.reconfigure`: a spot on the boundary (``margin = 0``,
+        Eq. 2.8) cannot be reached under the IAPF, whose edge repulsion (Eq. 3.10) grows
+        as ``1/rho_e'`` there and stops a robot short of it, so the new spots keep a body
+        radius inside the object. A larger ``margin`` is kept as given. (An explicit
+        ``formation=`` passed to ``reconfigure`` itself is used as given.)
+        """
+        return self if self.margin >= self.r else self.replace(margin=self.r)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -165,6 +225,11 @@ class MotionParams(_Params):
     max_escapes
         How many temporary targets one robot (or the MRS, on one leg) may take before
         the stage fails as trapped.
+    max_steps
+        Step budget: the most steps ``ceil(max_time / dt)`` one time limit may ask for
+        (each robot's repositioning and each transport leg; the mission's ``max_time``
+        too, see :func:`check_step_budget`). Default :data:`DEFAULT_MAX_STEPS` (10^6);
+        more is refused on construction unless ``max_steps`` is raised explicitly.
     """
 
     dt: float = 0.002
@@ -175,6 +240,7 @@ class MotionParams(_Params):
     stall_dist: float = 0.005
     max_time: float = 30.0
     max_escapes: int = 10
+    max_steps: int = DEFAULT_MAX_STEPS
 
     def __post_init__(self) -> None:
         _check_positive(
@@ -195,6 +261,15 @@ class MotionParams(_Params):
             raise InvalidInputError(
                 f"MotionParams.max_escapes must be an integer >= 0, got {self.max_escapes!r}"
             )
+        if (
+            isinstance(self.max_steps, bool)
+            or not isinstance(self.max_steps, int)
+            or self.max_steps < 1
+        ):
+            raise InvalidInputError(
+                f"MotionParams.max_steps must be an integer >= 1, got {self.max_steps!r}"
+            )
+        check_step_budget(self.max_time, self.dt, self.max_steps, "MotionParams.max_time")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -768,7 +768,7 @@ def reconfigure(
     if formation is None:
         # A body radius inside the object: with margin 0 the optimal spots lie on the
         # boundary, where the edge field of Eq. 3.10 stops the robots ~0.14 m short.
-        formation = FormationParams(margin=FormationParams().r)
+        formation = FormationParams().for_reconfiguration()  # margin = r, as in a mission
     iapf = IAPFParams() if iapf is None else iapf
     motion = MotionParams() if motion is None else motion
     for name, value, cls in (

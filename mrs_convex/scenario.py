@@ -209,7 +209,7 @@ def _params(
             overrides[name] = value
         elif isinstance(default, str):
             overrides[name] = _string(value, sub)
-        elif isinstance(default, int) and name == "max_escapes":
+        elif isinstance(default, int):  # max_escapes, max_steps
             overrides[name] = _integer(value, sub, minimum=0)
         else:
             overrides[name] = _number(value, sub)
@@ -813,7 +813,7 @@ def run_scenario(
             q,
             list(sc.failed),
             sc.obstacles,
-            formation=sc.formation,
+            formation=sc.formation.for_reconfiguration(),  # the mission's rule
             iapf=sc.reposition,
             motion=sc.motion,
             safety=sc.safety,
