@@ -17,10 +17,13 @@ Subcommands
     Optimal formation (thesis Eq. 2.12, or Eq. 3.2 with ``--faulty``).
 ``bench [formation|safety|all|campaign-memory]``
     Backend comparison (see :mod:`mrs_convex.bench`); the kind defaults to ``all``.
-``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off]``
-    Run a scenario file (mission or one stage): log, figures, GIF, summary.
+``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off] [--force]``
+    Run a scenario file (mission or one stage): log, figures, GIF, summary. DIR holds
+    one run (``DIR/manifest.json`` lists what was written; the next run removes it).
 ``physics LOG.json --out DIR [--mass KG] [--h M] [--mu MU] [--each-stage]``
     Replay a simulate log in MuJoCo (optional extra ``physics``): slip, tilt, falls.
+``campaign --missions N --out DIR [--workers K | --scheduler ADDRESS]``
+    Monte Carlo fault campaign, streamed to ``DIR/results.jsonl`` (resumable).
 """
 
 from __future__ import annotations

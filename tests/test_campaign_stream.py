@@ -36,7 +36,8 @@ def _limited() -> None:  # runs in the child before exec
 def _env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
-    env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = "1"  # predictable address space
+    # a predictable address space on any machine: one BLAS thread, few malloc arenas
+    env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = env["MALLOC_ARENA_MAX"] = "1"
     return env
 
 
