@@ -192,3 +192,21 @@ def test_summary_streams_the_file_and_matches_summarize(tmp_path):
     assert on["missions"] == before["missions"] == 30
     assert (on["success"], on["failure"]) == (before["success"] - 1, before["failure"] + 1)
     assert again.summary["settings"] == cp.summarize(cp.load_records(tmp_path))["settings"]
+
+
+def test_run_campaign_with_a_scheduler_address_and_no_client_in_the_process(tmp_path):
+    """The issue's API reproducer: ``scheduler=<LocalCluster>.scheduler_address``."""
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(
+        n_workers=1, processes=False, threads_per_worker=2, dashboard_address=None
+    ) as cluster:
+        res = cp.run_campaign(
+            8, 3, tmp_path / "d", safety="both", scheduler=cluster.scheduler_address, **FAKE
+        )
+    ref = cp.run_campaign(8, 3, tmp_path / "l", safety="both", workers=0, **FAKE)
+    assert res.ran == 16 and res.summary["campaign"]["backend"] == "dask"
+    assert deterministic(res.records) == deterministic(ref.records)
+    assert res.summary["settings"] == {
+        s: {**v, "wall_time": res.summary["settings"][s]["wall_time"]}
+        for s, v in ref.summary["settings"].items()
+    }
