@@ -250,7 +250,9 @@ class Scenario:
         The mission's faults.
     formation, formation_kwargs
         Table 2.1 parameters and solver options (``method``, ``backend``, ``starts``,
-        ``seed``) of every formation solved.
+        ``seed``) of every formation solved. A new formation (Eq. 3.2: kind
+        ``reconfiguration`` or a mission's faults) keeps at least ``r`` from the boundary
+        (:meth:`FormationParams.for_reconfiguration`), the initial one ``margin`` as given.
     reposition
         IAPF parameters of repositioning (Table 3.1 defaults, k_att = 6).
     queue, targets
