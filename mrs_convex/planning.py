@@ -811,6 +811,7 @@ class _Geo:
     normals: FloatArray
     offsets: FloatArray
     bidx: IntArray  # row of each half-plane in the FreeSpace
+    kdtree: Any = None  # scipy.spatial.cKDTree of the centres, built on first use
 
 
 def _effective(
@@ -867,61 +868,108 @@ class _Graph:
     dtheta: FloatArray  # signed angle from u to v along the arc
 
 
-def _point_free(
-    p: FloatArray, own: IntArray, geo: _Geo, tol: float, chunk: int = 400_000
-) -> NDArray[np.bool_]:
+def _tree(geo: _Geo) -> Any:
+    """A k-d tree of the disc centres (built once per pass)."""
+    if geo.kdtree is None:
+        from scipy.spatial import cKDTree
+
+        geo.kdtree = cKDTree(geo.centres)
+    return geo.kdtree
+
+
+def _point_free(p: FloatArray, own: IntArray, geo: _Geo, tol: float) -> NDArray[np.bool_]:
     """Whether each point (on circle ``own``, -1 for none) is outside every other disc and
-    inside every half-plane (within ``tol``)."""
+    inside every half-plane (within ``tol``).
+
+    The discs near a point are found with a k-d tree: only discs whose centre lies within
+    the largest radius can contain it; ``k`` grows until no such disc is left unseen.
+    """
     ok = np.ones(p.shape[0], dtype=bool)
-    if geo.normals.shape[0]:
+    if geo.normals.shape[0] and p.shape[0]:
         ok &= np.all(p @ geo.normals.T - geo.offsets >= -tol, axis=1)
     m = geo.centres.shape[0]
     if m == 0 or p.shape[0] == 0:
         return ok
-    step = max(1, chunk // m)
-    for lo in range(0, p.shape[0], step):
-        sl = slice(lo, lo + step)
-        d = np.linalg.norm(p[sl, None, :] - geo.centres[None, :, :], axis=-1)
-        inside = d < geo.radii[None, :] - tol
-        rows = np.flatnonzero(own[sl] >= 0)
-        inside[rows, own[sl][rows]] = False
-        ok[sl] &= ~np.any(inside, axis=1)
+    tree = _tree(geo)
+    rmax = float(np.max(geo.radii))
+    k = min(m, 4)
+    todo = np.flatnonzero(ok)
+    while todo.size:
+        d, j = tree.query(p[todo], k=k, distance_upper_bound=rmax)
+        d = d.reshape(todo.size, k)
+        j = j.reshape(todo.size, k)
+        valid = j < m
+        jj = np.where(valid, j, 0)
+        inside = valid & (d < geo.radii[jj] - tol) & (jj != own[todo][:, None])
+        ok[todo] &= ~np.any(inside, axis=1)
+        if k >= m:
+            break
+        # a point whose k-th neighbour lies within rmax may have more discs around it
+        todo = todo[np.isfinite(d[:, -1]) & ok[todo]]
+        k = min(m, 4 * k)
     return ok
 
 
-def _segments_free(
-    a: FloatArray, b: FloatArray, geo: _Geo, tol: float, chunk: int = 400_000
+def _pairs_hit(
+    a: FloatArray, b: FloatArray, rows: IntArray, cols: IntArray, geo: _Geo, tol: float
 ) -> NDArray[np.bool_]:
-    """Whether each segment a_s-b_s keeps ``r_j - tol`` from every centre."""
+    """For pairs (segment rows[i], disc cols[i]): does the segment enter the disc?"""
+    aa = a[rows]
+    ab = b[rows] - aa
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    L2 = np.where(L2 > 0, L2, 1.0)
+    ac = geo.centres[cols] - aa
+    t = np.clip(np.einsum("ij,ij->i", ac, ab) / L2, 0.0, 1.0)
+    diff = ac - t[:, None] * ab
+    r = np.maximum(geo.radii[cols] - tol, 0.0)
+    return np.einsum("ij,ij->i", diff, diff) < r * r
+
+
+def _segments_free(
+    a: FloatArray, b: FloatArray, geo: _Geo, tol: float, chunk: int = 2_000_000
+) -> NDArray[np.bool_]:
+    """Whether each segment a_s-b_s keeps ``r_j - tol`` from every centre (exact).
+
+    Two phases with the same exact test: first against the 3 discs nearest to points
+    along the segment (the midpoint, then 2 and 4 more points on the survivors: this
+    rejects most blocked segments cheaply), then the survivors against every disc that
+    reaches their bounding box.
+    """
     ok = np.ones(a.shape[0], dtype=bool)
     m = geo.centres.shape[0]
     if m == 0 or a.shape[0] == 0:
         return ok
-    # broad phase: only discs that reach the segment's bounding box
+    if m > 16 and a.shape[0] > 64:
+        tree = _tree(geo)
+        # cascade: the midpoint first, then more points along the survivors
+        for ts in ((0.5,), (0.25, 0.75), (0.125, 0.375, 0.625, 0.875)):
+            idx = np.flatnonzero(ok)
+            if idx.size == 0:
+                break
+            tt = np.asarray(ts)
+            ai, bi = a[idx], b[idx]
+            samples = (ai[:, None, :] + tt[None, :, None] * (bi - ai)[:, None, :]).reshape(-1, 2)
+            _, j = tree.query(samples, k=3)
+            cols = j.reshape(idx.size, -1)
+            rows = np.repeat(idx, cols.shape[1])
+            hit = _pairs_hit(a, b, rows, cols.ravel(), geo, tol)
+            ok[rows[hit]] = False
+    cand = np.flatnonzero(ok)
     lo_box = np.minimum(a, b)
     hi_box = np.maximum(a, b)
     step = max(1, chunk // m)
-    for lo in range(0, a.shape[0], step):
-        sl = slice(lo, lo + step)
+    for lo in range(0, cand.size, step):
+        idx = cand[lo : lo + step]
         near = np.all(
-            (geo.centres[None, :, :] > lo_box[sl, None, :] - geo.radii[None, :, None])
-            & (geo.centres[None, :, :] < hi_box[sl, None, :] + geo.radii[None, :, None]),
+            (geo.centres[None, :, :] > lo_box[idx, None, :] - geo.radii[None, :, None])
+            & (geo.centres[None, :, :] < hi_box[idx, None, :] + geo.radii[None, :, None]),
             axis=-1,
         )
-        rows, cols = np.nonzero(near)
-        if rows.size == 0:
+        rr, cols = np.nonzero(near)
+        if rr.size == 0:
             continue
-        aa = a[sl][rows]
-        ab = b[sl][rows] - aa
-        L2 = np.einsum("ij,ij->i", ab, ab)
-        L2 = np.where(L2 > 0, L2, 1.0)
-        ac = geo.centres[cols] - aa
-        t = np.clip(np.einsum("ij,ij->i", ac, ab) / L2, 0.0, 1.0)
-        diff = ac - t[:, None] * ab
-        hit = np.einsum("ij,ij->i", diff, diff) < np.square(np.maximum(geo.radii[cols] - tol, 0.0))
-        blocked = np.zeros(near.shape[0], dtype=bool)
-        np.logical_or.at(blocked, rows, hit)
-        ok[sl] &= ~blocked
+        hit = _pairs_hit(a, b, idx[rr], cols, geo, tol)
+        ok[idx[rr[hit]]] = False
     return ok
 
 
@@ -1112,6 +1160,54 @@ def _shortest(graph: _Graph) -> tuple[float, list[int], list[int]] | None:
         k = int(np.searchsorted(key, a * graph.n_nodes + b))
         edges.append(int(eid[k]))
     return float(dist[1]), nodes, edges
+
+
+def _subset(geo: _Geo, mask: NDArray[np.bool_]) -> _Geo:
+    return _Geo(
+        centres=geo.centres[mask],
+        radii=geo.radii[mask],
+        hard=geo.hard[mask],
+        index=geo.index[mask],
+        normals=geo.normals,
+        offsets=geo.offsets,
+        bidx=geo.bidx,
+    )
+
+
+def _solve(
+    geo: _Geo, s: FloatArray, g: FloatArray, tol: float
+) -> tuple[tuple[float, list[int], list[int]] | None, _Graph, _Geo, int, int]:
+    """Shortest path with the discs pruned to an ellipse around s and g (exact).
+
+    Every point x of a path of length L from s to g has ``|x - s| + |x - g| <= L``: the
+    path lies in the ellipse E(L) with foci s, g. A disc with ``|c - s| + |c - g| - 2 r >
+    L0`` cannot meet E(L0). So the graph is built for the discs that may meet E(L0) only;
+    a path found of length L <= L0 misses every other disc and is the shortest of the
+    full problem (more discs never shorten it). A longer one enlarges L0 and repeats. No
+    path among a subset of the discs means none among all of them (removing obstacles
+    only adds free space), and a wall of the subset is a wall of the whole.
+
+    Returns (found, graph, geometry used, nodes built, edges built).
+    """
+    m = geo.centres.shape[0]
+    lower = (
+        np.linalg.norm(geo.centres - s, axis=1)
+        + np.linalg.norm(geo.centres - g, axis=1)
+        - 2 * geo.radii
+    )
+    limit = 1.25 * float(np.linalg.norm(g - s)) + (4.0 * float(np.max(geo.radii)) if m else 0)
+    nodes = edges = 0
+    while True:
+        mask = lower <= limit
+        full = bool(np.all(mask))
+        sub = geo if full else _subset(geo, mask)
+        graph = _build_graph(sub, s, g, tol)
+        nodes += graph.n_nodes
+        edges += int(graph.u.size)
+        found = _shortest(graph)
+        if found is None or full or found[0] <= limit:
+            return found, graph, sub, nodes, edges
+        limit = max(found[0], 1.5 * limit)
 
 
 def _pieces(
@@ -1551,10 +1647,9 @@ def plan_path(
     geo: _Geo | None = None
     for attempt, (clear, bclear) in enumerate(passes_try, start=1):
         geo = _effective(space, s, g, clear, bclear, tol)
-        graph = _build_graph(geo, s, g, tol)
-        nodes_total += graph.n_nodes
-        edges_total += int(graph.u.size)
-        found = _shortest(graph)
+        found, graph, geo, n_nodes, n_edges = _solve(geo, s, g, tol)
+        nodes_total += n_nodes
+        edges_total += n_edges
         if found is None:
             logger.debug("plan: no path with clearance %.4g m (pass %d)", clear, attempt)
             continue
