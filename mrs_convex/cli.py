@@ -15,7 +15,7 @@ Subcommands
 -----------
 ``solve OBJECT --robots N``
     Optimal formation (thesis Eq. 2.12, or Eq. 3.2 with ``--faulty``).
-``bench [formation|safety|all|campaign-memory]``
+``bench [formation|safety|plan|all|campaign-memory]``
     Backend comparison (see :mod:`mrs_convex.bench`); the kind defaults to ``all``.
 ``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off] [--force]``
     Run a scenario file (mission or one stage): log, figures, GIF, summary. DIR holds
@@ -275,15 +275,16 @@ def _add_bench(sub: Any) -> None:
         "kind",
         nargs="?",
         default="all",
-        choices=["formation", "safety", "all", "campaign-memory"],
-        help="what to benchmark (default: all = formation and safety); campaign-memory: "
+        choices=["formation", "safety", "plan", "all", "campaign-memory"],
+        help="what to benchmark (default: all = formation, safety and plan); campaign-memory: "
         "peak memory of a campaign at 10^3 and 10^5 trivial missions",
     )
     p.add_argument(
         "--sizes",
         type=_parse_int_list,
         default=None,
-        help="robot counts, e.g. 4,12 (campaign-memory: mission counts, e.g. 1000,100000)",
+        help="robot counts, e.g. 4,12 (plan: obstacle counts; campaign-memory: mission "
+        "counts, e.g. 1000,100000)",
     )
     p.add_argument("--instances", type=int, default=None, help="random instances per size")
     p.add_argument("--quick", action="store_true", help="small run (under a minute)")

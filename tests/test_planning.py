@@ -397,3 +397,34 @@ def test_random_instances_against_the_grid(inst):
         for a, b in itertools.pairwise(closed):
             pts = a + np.linspace(0, 1, 40)[:, None] * (b - a)
             assert inflated.clearance(pts).max() < 0
+
+
+# -- benchmark and README ----------------------------------------------------------------
+
+
+def test_bench_plan_rows_and_table():
+    from mrs_convex import bench
+
+    report = bench.run("plan", sizes=[6], instances=2)
+    rows = report["rows"]
+    assert {r["method"] for r in rows} == {"robot", "transport"}
+    for r in rows:
+        assert r["kind"] == "plan" and r["n"] == 6 and r["instances"] == 2
+        assert sum(r["status"].values()) == 2 and r["status"]["failed"] == 0
+        assert r["time"]["min"] <= r["time"]["median"] <= r["time"]["max"]
+    assert {r["discs"] for r in rows} == {6 + 5, 6 * 5}
+    table = bench.format_table(report)
+    assert "plan      robot" in table and "plan      transport" in table
+
+
+def test_readme_planned_escape_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    section = text.split('\n## Planned escapes (upcoming `escape = "planned"`)\n', 1)[1]
+    code = re.search(r"```python\n(.*?)```", section.split("\n## ", 1)[0], re.S).group(1)
+    exec(compile(code, "README.md#planned-escapes", "exec"), {})
+    out = capsys.readouterr().out
+    assert "path 2.416 ('C',)" in out
+    assert "no path: robot 3's target is enclosed by B, C, E" in out

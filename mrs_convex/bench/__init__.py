@@ -1,4 +1,4 @@
-"""Benchmark driver: ``mrs-convex bench formation|safety|all``.
+"""Benchmark driver: ``mrs-convex bench formation|safety|plan|all``.
 
 :func:`run` collects rows from the benchmarks of each kind and returns a report
 ``{"kind", "sizes", "instances", "quick", "seed", "rows", "notes", "environment"}``;
@@ -9,7 +9,9 @@ Benchmarks:
 
 * ``formation`` -- :func:`mrs_convex.bench.formation.bench_formation`;
 * ``safety`` -- ``mrs_convex.bench.safety.bench_safety(sizes, instances, quick)``, if that
-  module exists (it is optional: when it is missing, the report says so in ``notes``).
+  module exists (it is optional: when it is missing, the report says so in ``notes``);
+* ``plan`` -- :func:`mrs_convex.bench.plan.bench_plan`: the escape planner's time per call
+  (``sizes`` are obstacle counts there, default 10 and 50).
 
 Rows are dicts with at least ``kind``, ``method``, ``backend``, ``n``, ``time`` (a dict
 with ``median``, ``min``, ``max``, ``iqr``), ``ratio`` (same form), ``feasible_rate``
@@ -31,7 +33,7 @@ __all__ = ["KINDS", "format_table", "plot_report", "run"]
 
 log = logging.getLogger(__name__)
 
-KINDS = ("formation", "safety", "all")
+KINDS = ("formation", "safety", "plan", "all")
 
 _KNOWN_CVXPY_QP = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP")
 _KNOWN_QPSOLVERS = (
@@ -76,7 +78,7 @@ def run(
     Parameters
     ----------
     kind
-        ``"formation"``, ``"safety"`` or ``"all"``.
+        ``"formation"``, ``"safety"``, ``"plan"`` or ``"all"``.
     sizes
         Robot counts; ``None`` = each benchmark's default.
     instances
@@ -120,6 +122,11 @@ def run(
         else:
             for row in safety.bench_safety(list(sizes) if sizes else None, instances, quick):
                 rows.append({"kind": "safety", **row})
+    if kind in ("plan", "all"):
+        from .plan import bench_plan
+
+        # for "all", sizes are robot counts of the other benchmarks: plan keeps its own
+        rows += bench_plan(list(sizes) if sizes and kind == "plan" else None, instances, quick)
     for row in rows:
         if row.get("skipped"):
             notes.append(f"{row.get('kind')} {row['method']} n={row['n']}: {row['skipped']}")
@@ -156,12 +163,15 @@ def format_table(report: dict[str, Any]) -> str:
     (``step/api``), the fast-path rate and the verified rate.
     """
     lines: list[str] = []
-    formation = [r for r in report["rows"] if r.get("kind") != "safety"]
+    formation = [r for r in report["rows"] if r.get("kind") not in ("safety", "plan")]
     safety = [r for r in report["rows"] if r.get("kind") == "safety"]
+    plan = [r for r in report["rows"] if r.get("kind") == "plan"]
     if formation:
         lines += _formation_table(formation)
     if safety:
         lines += ([""] if lines else []) + _safety_table(safety)
+    if plan:
+        lines += ([""] if lines else []) + _plan_table(plan)
     for r in report["rows"]:
         for reason in (r.get("failures") or [])[:3]:
             lines.append(f"  failure {r['method']} n={r['n']}: {reason}")
@@ -215,6 +225,26 @@ def _safety_table(rows: list[dict[str, Any]]) -> list[str]:
             f"{_fmt(r.get('ratio_api'), '.2f'):>8} {_fmt(r.get('fast_rate'), '.2f'):>5} "
             f"{_fmt(r.get('verified_rate', r.get('feasible_rate')), '.2f'):>5} "
             f"{len(r.get('failures') or []):>4}"
+        )
+    return lines
+
+
+def _plan_table(rows: list[dict[str, Any]]) -> list[str]:
+    head = (
+        f"{'kind':9} {'method':12} {'obst':>5} {'discs':>6} {'med ms':>9} {'min':>8} "
+        f"{'max':>9} {'nodes':>7} {'edges':>7} {'len/dist':>8} {'path':>5} {'none':>5} "
+        f"{'fail':>4}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        t = r.get("time") or {}
+        st = r.get("status") or {}
+        lines.append(
+            f"{'plan':9} {r['method'][:12]:12} {r['n']:>5} {r.get('discs', 0):>6} "
+            f"{_ms(t.get('median')):>9} {_ms(t.get('min')):>8} {_ms(t.get('max')):>9} "
+            f"{_fmt(r.get('nodes'), '.0f'):>7} {_fmt(r.get('edges'), '.0f'):>7} "
+            f"{_fmt(r.get('length_ratio'), '.3f'):>8} {st.get('path', 0):>5} "
+            f"{st.get('no_path', 0):>5} {st.get('failed', 0):>4}"
         )
     return lines
 
