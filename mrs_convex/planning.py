@@ -759,7 +759,7 @@ def _halfplane_polygon(normals: FloatArray, offsets: FloatArray, scale: float) -
     Clips a large box (side ``2e4 * scale`` plus the offsets) by each half-plane
     (Sutherland-Hodgman on a convex polygon).
     """
-    big = 1e4 * (scale + float(np.max(np.abs(offsets))) if offsets.size else scale)
+    big = 1e4 * (scale + (float(np.max(np.abs(offsets))) if offsets.size else 0.0))
     poly = np.array([[-big, -big], [big, -big], [big, big], [-big, big]], dtype=float)
     for n, e in zip(normals, offsets, strict=True):
         if poly.shape[0] == 0:
@@ -823,7 +823,7 @@ def _effective(
     distance (never below its collision radius, which s and g respect); a half-plane's
     margin likewise. Coincident discs are merged (their circles would hide each other).
     """
-    kappa = 1e3 * tol
+    kappa = 1e2 * tol
     c, r = space.centres, space.radii
     if c.shape[0]:
         ds = np.linalg.norm(c - s, axis=1)
@@ -1282,7 +1282,7 @@ def _waypoints(
         row = label_row[pc.disc]
         # a relaxed disc (next to s or g) has less room above its collision radius
         room = max(r - float(geo.hard[row]), 0.0)
-        sag = min(sagitta, max(0.5 * room, 1e-7)) if room < 2 * sagitta else sagitta
+        sag = min(sagitta, max(0.5 * room, 1e-8)) if room < 2 * sagitta else sagitta
         half = math.acos(max(-1.0, 1.0 - sag / r)) if sag < r else math.pi / 2
         k = max(1, math.ceil(abs(pc.dtheta) / (2.0 * half)))
         if max_step is not None:

@@ -428,3 +428,35 @@ def test_readme_planned_escape_example_runs(capsys):
     out = capsys.readouterr().out
     assert "path 2.416 ('C',)" in out
     assert "no path: robot 3's target is enclosed by B, C, E" in out
+
+
+def test_start_and_goal_inside_the_clearance_band():
+    """A trap closer than rho_c + clearance to an obstacle: the discs are relaxed."""
+    start = OBS[0] + [0.301, 0.0]  # 1 mm outside C's collision range
+    goal = OBS[2] + [0.0, 0.302]  # 2 mm outside E's, beyond it
+    plan = plan_robot_escape(start, goal, OBJECT, OBS, LABELS, rho_c=RHO_C)
+    assert plan.status == "path"
+    space = robot_free_space(OBJECT, OBS, LABELS, rho_c=RHO_C)
+    assert chain_clearance(space, start, plan.waypoints) >= -1e-6
+
+
+@settings(max_examples=80, deadline=None)
+@given(instances(), st.floats(0.0, 0.06), st.floats(0.0, 1.0))
+def test_random_queries_near_obstacles_give_valid_paths_or_walls(inst, dist, frac):
+    """Starts and goals anywhere free (also within the clearance band of a disc)."""
+    space, s, g = inst
+    if space.n_discs:
+        # move the goal next to a disc, `dist` outside its collision range
+        j = int(frac * (space.n_discs - 1))
+        u = g - space.centres[j]
+        nu = float(np.linalg.norm(u))
+        assume(nu > 1e-6)
+        g = space.centres[j] + u / nu * (space.radii[j] + dist)
+    assume(space.clearance(np.vstack([s, g])).min() >= 0)
+    plan = plan_path(space, s, g)
+    assert plan.status in ("path", "no_path")
+    if plan.status == "path":
+        assert chain_clearance(space, s, plan.waypoints) >= -1e-6
+        np.testing.assert_allclose(plan.waypoints[-1], g, atol=1e-12)
+    elif plan.wall is not None:
+        assert plan.wall.winding_start != plan.wall.winding_goal
