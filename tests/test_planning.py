@@ -460,3 +460,23 @@ def test_random_queries_near_obstacles_give_valid_paths_or_walls(inst, dist, fra
         np.testing.assert_allclose(plan.waypoints[-1], g, atol=1e-12)
     elif plan.wall is not None:
         assert plan.wall.winding_start != plan.wall.winding_goal
+
+
+@pytest.mark.parametrize(("overlap", "status"), [(5e-9, "failed"), (5e-8, "no_path")])
+def test_overlap_within_the_tolerance_band_is_failed_not_no_path(overlap, status):
+    """Discs overlapping by less than the proof's tolerance (20 tol) block the planner
+    (more than 2 tol) but prove nothing: the plan says "failed", never a false no path."""
+    square = ConvexPolygon([[0, 0], [4, 0], [4, 4], [0, 4]])
+    params = PlannerParams(
+        clearance=0.01, min_clearance=0.01, boundary_clearance=0.0, min_boundary_clearance=0.0
+    )
+    r = 0.3 + params.clearance
+    xs = -0.2 + np.arange(8) * (2 * r - overlap)
+    obs = np.column_stack([xs, np.full(8, 2.0)])
+    plan = plan_robot_escape([2, 1], [2, 3], square, obs, [f"W{j}" for j in range(8)],
+                             rho_c=0.3, params=params)  # fmt: skip
+    assert plan.status == status
+    if status == "failed":
+        assert plan.explain().startswith("planner failed: the tangent graph has no path")
+    else:
+        assert plan.encloses == "separates" and plan.wall is not None
