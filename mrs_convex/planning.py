@@ -54,6 +54,14 @@ circle). Hence the graph has a path iff s and g are connected in F, and its shor
 path is the shortest path in F. The planner tries the full clearance first, then
 ``min_clearance`` (a path may exist only through a gap narrower than the full margin).
 
+Two exact reductions keep it fast. A disc with ``|c - s| + |c - g| - 2 r > L0`` cannot
+meet the ellipse ``{x : |x - s| + |x - g| <= L0}`` that contains every path of length
+``<= L0``, so the graph is built for the other discs; a path found of length ``<= L0``
+is then the shortest of the whole problem, a longer one enlarges ``L0`` (:func:`_solve`).
+A disc whose inflated radius would swallow s or g is shrunk to just below their distance
+(never more than ``100 tol`` below its collision radius), so a robot trapped inside the
+clearance band still has a start in the free space.
+
 Waypoints for a potential-field follower
 ----------------------------------------
 A follower heads to each waypoint in turn (a temporary target, Sec. 3.4). Straight pieces
@@ -83,9 +91,11 @@ and by Alexander duality two points of the complement lie in one component iff e
 cycle of the obstacle set winds equally around them; the loop around K itself winds once
 around both s and g and separates nothing. So a wall is found exactly when the free space
 is disconnected between s and g; it names the enclosing obstacles ("no path: the target
-is enclosed by B, C, E"). If the graph has no path and no wall separates s from g, the
-status is ``"failed"`` (a passage of width within the numerical tolerance), never a
-false "no path".
+is enclosed by B, C, E"). The wall is built strictly inside the obstacles (discs shrunk
+and the container pushed out by ``10 tol``), so it is a proof for the planner's tolerant
+free space too. If the graph has no path and no wall separates s from g, the status is
+``"failed"``: discs overlapping by between ``2 tol`` and ``20 tol`` block the planner but
+are not linked by the proof; "failed" is never a false "no path".
 """
 
 from __future__ import annotations
