@@ -70,7 +70,11 @@ chords deviate from the arc by at most the sagitta ``s = r (1 - cos(dtheta / 2))
 of a chord lies between the chord and the arc, on a radius within ``s`` of the arc, and
 the arc is at least ``r_j`` from every centre j: so every chord keeps ``clearance - s``
 (``PlannerParams.sagitta``, by default half the clearance) beyond every collision range.
-Chords between points of the convex container stay inside it. ``max_step`` further splits
+Chords between points of the convex container stay inside it. On a disc shrunk for a
+start or goal inside its clearance band there is no room for inscribed chords; the arc is
+then circumscribed (vertices at ``r / cos(theta / 2)``, every chord tangent to the circle,
+so it keeps the start's own clearance), unless a vertex would leave the container or
+enter another disc. ``max_step`` further splits
 long pieces (the IAPF repulsion of Eq. 3.9 scales with rho_att^n, so short legs are
 followed closely).
 
@@ -1274,6 +1278,42 @@ def _pieces(
     return out
 
 
+def _circumscribed(
+    pc: PathPiece,
+    r: float,
+    overshoot: float,
+    max_step: float | None,
+    geo: _Geo,
+    space: FreeSpace,
+    row: int,
+) -> list[FloatArray] | None:
+    """Waypoints of an arc as a circumscribed polyline (every chord tangent to the circle).
+
+    With k pieces of angle theta the vertices lie at radius ``r / cos(theta / 2)``, on
+    the tangents at the ends of each piece, so every chord keeps distance ``>= r`` from the
+    centre. The vertices overshoot the arc by ``r (1 / cos(theta / 2) - 1) <= overshoot``;
+    None if a vertex would leave the container or enter another disc's collision range
+    (the caller then uses inscribed chords).
+    """
+    assert pc.centre is not None and pc.theta0 is not None and pc.dtheta is not None
+    half = math.acos(r / (r + overshoot))
+    k = max(1, math.ceil(abs(pc.dtheta) / (2.0 * half)))
+    if max_step is not None:
+        k = max(k, math.ceil(abs(pc.dtheta) * r / max_step))
+    k = min(k, _MAX_ARC_PIECES)
+    th = pc.dtheta / k
+    rv = r / math.cos(th / 2)
+    ang = pc.theta0 + th * (np.arange(k) + 0.5)
+    verts = pc.centre + rv * np.column_stack([np.cos(ang), np.sin(ang)])
+    if geo.normals.shape[0] and np.any(verts @ geo.normals.T - geo.offsets < 0):
+        return None
+    others = np.ones(space.n_discs, dtype=bool)
+    others[int(geo.index[row])] = False
+    if np.any(others) and np.min(space.disc_clearance(verts)[:, others]) < 0:
+        return None
+    return [*verts, pc.end.copy()]
+
+
 def _waypoints(
     pieces: list[PathPiece], geo: _Geo, space: FreeSpace, sagitta: float, max_step: float | None
 ) -> FloatArray:
@@ -1290,10 +1330,14 @@ def _waypoints(
         assert pc.theta0 is not None and pc.disc is not None
         r = pc.radius
         row = label_row[pc.disc]
-        # a relaxed disc (next to s or g) has less room above its collision radius
-        room = max(r - float(geo.hard[row]), 0.0)
-        sag = min(sagitta, max(0.5 * room, 1e-8)) if room < 2 * sagitta else sagitta
-        half = math.acos(max(-1.0, 1.0 - sag / r)) if sag < r else math.pi / 2
+        if r - float(geo.hard[row]) < 2 * sagitta:
+            # a relaxed disc (s or g inside its clearance band): too little room for
+            # inscribed chords; circumscribe instead (chords tangent to the circle)
+            outer = _circumscribed(pc, r, sagitta, max_step, geo, space, row)
+            if outer is not None:
+                pts += outer
+                continue
+        half = math.acos(max(-1.0, 1.0 - sagitta / r)) if sagitta < r else math.pi / 2
         k = max(1, math.ceil(abs(pc.dtheta) / (2.0 * half)))
         if max_step is not None:
             k = max(k, math.ceil(2 * r * math.sin(abs(pc.dtheta) / 2) / max_step))
