@@ -125,6 +125,7 @@ __all__ = [
     "Plan",
     "PlannerParams",
     "Wall",
+    "WaypointFollower",
     "plan_path",
     "plan_robot_escape",
     "plan_transport_escape",
@@ -737,6 +738,50 @@ def _bounds_phrase(bounds: tuple[str, ...]) -> str:
     other = [b for b in bounds if not b.startswith(("object edge", "container edge", "balance"))]
     kinds += sorted(set(other))
     return " and the ".join(kinds) if kinds else "boundary"
+
+
+class WaypointFollower:
+    """Hands out a plan's waypoints as successive temporary targets (Sec. 3.4, 3.6).
+
+    The reaching-temporary-target condition of Sec. 3.6 with tolerance ``tol`` (e.g.
+    ``MotionParams.temp_tol``) moves on to the next waypoint; the last one is the real
+    target, which the caller's own reaching-final-target condition (``goal_tol``) ends.
+
+    Parameters
+    ----------
+    waypoints
+        (k, 2) ``Plan.waypoints`` (k >= 1), m.
+    tol
+        Distance at which a waypoint counts as reached, m.
+
+    Examples
+    --------
+    >>> f = WaypointFollower([[1.0, 0.0], [2.0, 0.0]], tol=0.05)
+    >>> f.target([0.98, 0.0]).tolist(), f.index
+    ([2.0, 0.0], 1)
+    """
+
+    def __init__(self, waypoints: ArrayLike, tol: float) -> None:
+        self.waypoints = as_points(waypoints, "waypoints", allow_empty=False)
+        if not _is_num(tol) or tol <= 0:
+            raise InvalidInputError(f"tol must be a number > 0, got {tol!r}")
+        self.tol = float(tol)
+        self.index = 0
+
+    @property
+    def on_last(self) -> bool:
+        """Whether the current target is the last waypoint (the real target)."""
+        return self.index == self.waypoints.shape[0] - 1
+
+    def target(self, q: ArrayLike) -> FloatArray:
+        """The temporary target for a robot (or centroid) at ``q``, advancing past every
+        waypoint already within ``tol`` (never past the last)."""
+        p = as_point(q, "q")
+        while not self.on_last and float(np.linalg.norm(self.waypoints[self.index] - p)) <= (
+            self.tol
+        ):
+            self.index += 1
+        return self.waypoints[self.index].copy()
 
 
 # ---------------------------------------------------------------------------------------

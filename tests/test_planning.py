@@ -20,6 +20,7 @@ from mrs_convex.params import IAPFParams, MotionParams
 from mrs_convex.planning import (
     FreeSpace,
     PlannerParams,
+    WaypointFollower,
     plan_path,
     plan_robot_escape,
     plan_transport_escape,
@@ -68,20 +69,18 @@ def test_issue_case_iapf_follows_the_waypoints_to_the_target():
     """Successive temporary targets with the thesis force law (Eq. 3.11) reach the target."""
     iapf, motion = IAPFParams(), MotionParams()
     plan = plan_robot_escape(TRAP, TARGET, OBJECT, OBS, LABELS, rho_c=RHO_C)
+    follower = WaypointFollower(plan.waypoints, motion.temp_tol)
     q = TRAP.copy()
-    k, steps, min_clear = 0, 0, math.inf
+    steps, min_clear = 0, math.inf
     while steps < 5000:
-        last = k == len(plan.waypoints) - 1
-        goal = plan.waypoints[k]
-        if np.linalg.norm(goal - q) <= (motion.goal_tol if last else motion.temp_tol):
-            if last:
-                break
-            k += 1
-            continue
+        goal = follower.target(q)
+        if follower.on_last and np.linalg.norm(goal - q) <= motion.goal_tol:
+            break
         q = q + motion.dt * robot_forces(q, goal, OBJECT, OBS, iapf).command
         min_clear = min(min_clear, float(np.min(np.linalg.norm(OBS - q, axis=1))))
         steps += 1
     assert np.linalg.norm(q - TARGET) <= motion.goal_tol
+    assert follower.index == len(plan.waypoints) - 1
     assert min_clear > iapf.rho_c
     assert steps * motion.dt < 3.0
 
