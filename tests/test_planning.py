@@ -479,3 +479,21 @@ def test_overlap_within_the_tolerance_band_is_failed_not_no_path(overlap, status
         assert plan.explain().startswith("planner failed: the tangent graph has no path")
     else:
         assert plan.encloses == "separates" and plan.wall is not None
+
+
+def test_transport_goal_enclosed_in_cspace_and_plans_are_json():
+    import json
+
+    robots = np.array([[1.0, 0.0], [-1.0, 1.0], [-1.0, -1.0]])
+    c = robots.mean(axis=0)
+    goal = c + np.array([6.0, 0.0])
+    spot = robots[0] + (goal - c)  # where robot 1 would stand at the goal
+    ring = spot + 0.33 * np.array([[0, 1], [-0.866, -0.5], [0.866, -0.5]])
+    plan = plan_transport_escape(c, goal, robots, ring, ["A", "B", "D"], rho_c=0.3)
+    assert plan.status == "no_path" and plan.encloses == "goal"
+    assert plan.explain() == (
+        "no path: the goal is enclosed by A (robot 1), B (robot 1), D (robot 1)"
+    )
+    for p in (plan, plan_robot_escape(TRAP, TARGET, OBJECT, OBS, LABELS, rho_c=RHO_C)):
+        back = json.loads(json.dumps(p.as_dict()))
+        assert back["status"] == p.status and len(back["waypoints"]) == len(p.waypoints)
