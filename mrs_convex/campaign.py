@@ -65,6 +65,7 @@ __all__ = [
     "iter_records",
     "load_records",
     "mission_metrics",
+    "physics_metrics",
     "plot_campaign",
     "run_campaign",
     "run_mission_spec",
@@ -100,7 +101,10 @@ DASK_MIN_IN_FLIGHT = 16
 DASK_RESIZE_INTERVAL = 30.0
 
 #: Record fields that depend on the machine, not on the mission (left out of comparisons).
-NONDETERMINISTIC_FIELDS = frozenset({"wall_time", "worker"})
+NONDETERMINISTIC_FIELDS = frozenset({"wall_time", "worker", "physics_wall"})
+
+#: Values of the ``physics`` argument: no physics check, or a MuJoCo replay of every mission.
+PHYSICS_ENGINES = ("none", "mujoco")
 
 #: A mission runner: (mission spec, safety on?) -> metrics mapping (see :func:`evaluate_mission`).
 MissionRunner = Callable[[Mapping[str, Any], bool], Mapping[str, Any]]
@@ -427,6 +431,10 @@ class MissionTask:
         Level of the ``mrs_convex`` loggers while the mission runs (default ERROR: a
         failed mission's warnings are in its record, not on the terminal); ``None``
         leaves logging alone.
+    physics
+        ``"none"`` or ``"mujoco"``: with ``"mujoco"`` the runner is called with
+        ``physics="mujoco"`` and replays the mission in MuJoCo right after it runs
+        (:func:`physics_metrics`).
     """
 
     seed: int
@@ -435,6 +443,7 @@ class MissionTask:
     generator: MissionGenerator
     runner: MissionRunner
     log_level: int | None = logging.ERROR
+    physics: str = "none"
 
 
 #: Metric fields a runner may return, with the value used when it does not.
@@ -452,6 +461,8 @@ _METRIC_DEFAULTS: dict[str, Any] = {
     "sim_time": None,
     "safety_interventions": 0,
     "events": {},
+    "physics": None,
+    "physics_wall": None,
 }
 
 
@@ -508,7 +519,10 @@ def evaluate_mission(task: MissionTask) -> dict[str, Any]:
     ``sim_time``, ``safety_interventions``, ``events``), ``error`` (``{"type", "message",
     "package_error", "origin"}`` or ``None``; ``origin`` is the innermost ``module:function``
     of this package the exception came through, and an error from
-    :mod:`mrs_convex.formation` counts as a formation-solve failure) and ``wall_time`` (s).
+    :mod:`mrs_convex.formation` counts as a formation-solve failure) and ``wall_time`` (s,
+    the physics check included). With ``task.physics != "none"`` it also has ``physics``
+    (the entry of :func:`physics_metrics`; status ``"not run"`` for a mission that raised)
+    and ``physics_wall`` (s); otherwise both are ``None``.
 
     Parameters
     ----------
@@ -538,7 +552,15 @@ def _evaluate(task: MissionTask) -> dict[str, Any]:
     try:
         spec = task.generator(task.seed, task.index)
         record.update(_spec_summary(spec))
-        out = task.runner(spec, task.safety == "on")
+        if task.physics == "none":
+            out = task.runner(spec, task.safety == "on")
+        else:  # the runner replays the mission it ran (physics_metrics), in this worker
+            out = task.runner(spec, task.safety == "on", physics=task.physics)
+            if not isinstance(out.get("physics"), Mapping):
+                raise InvalidInputError(
+                    f"mission runner was asked for physics={task.physics!r} but returned "
+                    "no 'physics' metrics (see mrs_convex.campaign.physics_metrics)"
+                )
         unknown = sorted(set(out) - set(_METRIC_DEFAULTS))
         if unknown:
             raise InvalidInputError(f"mission runner returned unknown metric(s) {unknown}")
@@ -556,6 +578,8 @@ def _evaluate(task: MissionTask) -> dict[str, Any]:
         metrics["failure"] = f"{type(exc).__name__}: {exc}"
         if origin.startswith("mrs_convex.formation"):
             metrics["formation_failures"] = 1
+        if task.physics != "none":  # nothing ran that a replay could check
+            metrics["physics"] = _physics_entry(task.physics, "not run")
         logger.debug(
             "mission %d (safety %s) raised:\n%s", task.index, task.safety, traceback.format_exc()
         )
@@ -668,7 +692,120 @@ def mission_metrics(result: Any) -> dict[str, Any]:
     }
 
 
-def run_mission_spec(spec: Mapping[str, Any], safety: bool) -> dict[str, Any]:
+def _physics_entry(engine: str, status: str, **values: Any) -> dict[str, Any]:
+    """A record's ``physics`` entry with every key (``None`` where there is no value)."""
+    entry: dict[str, Any] = {
+        "engine": engine,
+        "status": status,
+        "holds": None,
+        "verdict": None,
+        "max_slip": None,
+        "max_tilt": None,
+        "fell": None,
+        "fell_at": None,
+        "t_slip": None,
+        "t_tilt": None,
+        "lost_robots": [],
+        "max_lost": None,
+        "stages": None,
+        "stages_replayed": None,
+        "samples": None,
+        "physics_steps": None,
+        "error": None,
+    }
+    entry.update(values)
+    return entry
+
+
+def _first_time(times: Iterable[float | None]) -> float | None:
+    found = [t for t in times if t is not None]
+    return min(found) if found else None
+
+
+def physics_metrics(run: Any, engine: str = "mujoco") -> dict[str, Any]:
+    """Replay a mission that just ran in MuJoCo and return its campaign physics fields.
+
+    The replay is :func:`mrs_convex.physics.replay` with its defaults (object 20 kg, centre
+    of mass 0.15 m above the robot tops, mu = 0.5; smooth interpolation; one continuous run
+    that stops at a fall) of the mission's own result -- the same motion ``mrs-convex
+    physics`` replays from the ``log.json`` of the exported mission. The verdict uses
+    :class:`~mrs_convex.physics.ReplayThresholds`: slip <= 1 cm, tilt <= 0.5 deg, no fall.
+
+    Parameters
+    ----------
+    run
+        The :class:`~mrs_convex.scenario.ScenarioRun` (or its ``MissionResult``).
+    engine
+        ``"mujoco"`` (the only engine).
+
+    Returns
+    -------
+    dict
+        ``{"physics": entry, "physics_wall": s}``. ``entry["status"]`` is ``"replayed"``;
+        ``"no motion"`` (the mission stopped before any stage moved, e.g. fewer than three
+        survivors at waypoint I); or ``"error"`` (the replay raised: ``entry["error"]`` has
+        its ``type`` and ``message``, and ``infrastructure: true`` when MuJoCo is missing in
+        this worker -- a resume reruns those). A replayed entry has ``holds``, ``verdict``,
+        ``max_slip`` (m: the largest horizontal distance between the object's centroid and
+        where the formation carries it), ``max_tilt`` (deg), ``fell`` and ``fell_at`` (s),
+        ``t_slip`` / ``t_tilt`` (first time over the 1 cm / 0.5 deg threshold, s, or
+        ``None``), ``lost_robots`` (robots that lost contact while they should support)
+        and ``max_lost`` (most at one sample), ``stages`` / ``stages_replayed`` (the later
+        stages are not replayed after a fall), ``samples`` and ``physics_steps``.
+        ``physics_wall`` is the wall time of the check (adapter and replay), s.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``engine`` is not ``"mujoco"``.
+    """
+    if engine != "mujoco":
+        raise InvalidInputError(f"physics engine must be 'mujoco', got {engine!r}")
+    t0 = time.perf_counter()
+    result = getattr(run, "result", run)
+    stages = getattr(result, "stages", None)
+    if stages is not None and not any(st.kind in ("transport", "reconfiguration") for st in stages):
+        return {"physics": _physics_entry(engine, "no motion"), "physics_wall": 0.0}
+    from .exceptions import DependencyError
+    from .physics import replay
+
+    try:
+        rep = replay(run)
+    except Exception as exc:  # the mission's own outcome stands; the check is recorded
+        logger.debug("physics replay raised:\n%s", traceback.format_exc())
+        error = {
+            "type": type(exc).__name__,
+            "message": str(exc),
+            "package_error": isinstance(exc, MrsConvexError),
+            "infrastructure": isinstance(exc, DependencyError),
+        }
+        entry = _physics_entry(engine, "error", error=error)
+    else:
+        ran = [s for s in rep.stages if s.ran]
+        entry = _physics_entry(
+            engine,
+            "replayed",
+            holds=rep.holds,
+            verdict=rep.verdict,
+            max_slip=rep.max_slip,
+            max_tilt=rep.max_tilt,
+            fell=rep.fell_at is not None,
+            fell_at=rep.fell_at,
+            t_slip=_first_time(s.t_slip for s in ran),
+            t_tilt=_first_time(s.t_tilt for s in ran),
+            lost_robots=sorted({k for s in ran for k in s.lost_robots}),
+            max_lost=max((s.max_lost for s in ran), default=0),
+            stages=len(rep.stages),
+            stages_replayed=len(ran),
+            samples=int(rep.t.shape[0]),
+            physics_steps=rep.physics_steps,
+        )
+    return {"physics": entry, "physics_wall": time.perf_counter() - t0}
+
+
+def run_mission_spec(
+    spec: Mapping[str, Any], safety: bool, *, physics: str = "none"
+) -> dict[str, Any]:
     """The default campaign runner: run a :func:`generate_mission` spec, return metrics.
 
     Parameters
@@ -679,11 +816,14 @@ def run_mission_spec(spec: Mapping[str, Any], safety: bool) -> dict[str, Any]:
         :func:`mrs_convex.scenario.run_scenario`.
     safety
         Run with the QP safety layer on (``True``) or off.
+    physics
+        ``"none"``, or ``"mujoco"``: also replay the mission in MuJoCo
+        (:func:`physics_metrics`) right after it ran, from its result in memory.
 
     Returns
     -------
     dict
-        :func:`mission_metrics` of the mission.
+        :func:`mission_metrics` of the mission (and :func:`physics_metrics`).
 
     Raises
     ------
@@ -696,9 +836,14 @@ def run_mission_spec(spec: Mapping[str, Any], safety: bool) -> dict[str, Any]:
 
     if not isinstance(spec, Mapping) or "scenario" not in spec:
         raise InvalidInputError("spec must be a mapping with a 'scenario' document")
+    if physics not in PHYSICS_ENGINES:
+        raise InvalidInputError(f"physics must be one of {PHYSICS_ENGINES}, got {physics!r}")
     scenario = Scenario.from_dict(spec["scenario"])
     run = run_scenario(scenario, safety=bool(safety))
-    return mission_metrics(run.result)
+    metrics = mission_metrics(run.result)
+    if physics != "none":
+        metrics.update(physics_metrics(run, physics))
+    return metrics
 
 
 def _default_generator_runner() -> tuple[MissionGenerator, MissionRunner]:
@@ -800,9 +945,23 @@ def load_records(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     return list(records.values())
 
 
-def _is_final(rec: Mapping[str, Any]) -> bool:
-    """Whether a record settles its pair (a dead worker's record does not: rerun it)."""
-    return not (rec.get("error") or {}).get("infrastructure")
+def _is_final(rec: Mapping[str, Any], physics: str = "none") -> bool:
+    """Whether a record settles its pair, or a resume must rerun it.
+
+    A dead worker's record does not settle it. With a physics check asked for
+    (``physics != "none"``), neither does a record without a ``physics`` entry (written by
+    a campaign without the check) nor one whose check could not run in its worker
+    (``infrastructure``: MuJoCo missing there): the mission is run again with the check,
+    and the new line replaces the old one (the last line of a pair is the one that counts).
+    """
+    if (rec.get("error") or {}).get("infrastructure"):
+        return False
+    if physics == "none":
+        return True
+    entry = rec.get("physics")
+    if not isinstance(entry, Mapping):
+        return False
+    return not (entry.get("error") or {}).get("infrastructure")
 
 
 @dataclass
@@ -819,7 +978,7 @@ class _Ledger:
     seeds: set[int]
 
     @classmethod
-    def scan(cls, path: Path) -> _Ledger:
+    def scan(cls, path: Path, physics: str = "none") -> _Ledger:
         import array
 
         codes = {s: k for k, s in enumerate(("on", "off"))}
@@ -828,7 +987,7 @@ class _Ledger:
         for rec in iter_records(path):
             index.append(int(rec["index"]))
             setting.append(codes.get(str(rec["safety"]), -1))
-            final.append(_is_final(rec))
+            final.append(_is_final(rec, physics))
             if rec.get("seed") is not None:
                 seeds.add(int(rec["seed"]))
         idx = np.frombuffer(index, dtype=np.int64) if index else np.zeros(0, np.int64)
@@ -883,6 +1042,7 @@ def _pending_tasks(
     generator: MissionGenerator,
     runner: MissionRunner,
     log_level: int | None,
+    physics: str = "none",
 ) -> Iterator[MissionTask]:
     """The ``(index, safety)`` pairs still to run, generated one at a time.
 
@@ -899,7 +1059,7 @@ def _pending_tasks(
             pos[s] = p
             if p < d.size and d[p] == i:
                 continue
-            yield MissionTask(seed, i, s, generator, runner, log_level)
+            yield MissionTask(seed, i, s, generator, runner, log_level, physics)
 
 
 def _take(tasks: Iterator[MissionTask], k: int) -> list[MissionTask]:
@@ -1163,6 +1323,7 @@ def run_campaign(
     resume: bool = True,
     quiet: bool = True,
     max_in_flight: int | None = None,
+    physics: str = "none",
 ) -> CampaignResult:
     """Run a Monte Carlo fault campaign (ch. 5's mission, randomised) and aggregate it.
 
@@ -1213,6 +1374,14 @@ def run_campaign(
         Most missions submitted at once (queued or running). Default: ``2 * workers`` for
         the process pool; on Dask, twice the cluster's worker threads, at least
         :data:`DASK_MIN_IN_FLIGHT`, re-read every :data:`DASK_RESIZE_INTERVAL` s.
+    physics
+        ``"none"`` (default) or ``"mujoco"``: replay every mission in MuJoCo inside its
+        worker right after it runs (:func:`physics_metrics`; no log files), record the
+        verdict and its numbers in the record's ``physics`` entry and count slips over
+        1 cm, tilts over 0.5 deg and falls per setting in the summary. A custom
+        ``runner`` must then accept a ``physics`` keyword and return those metrics. On
+        resume, a record without a physics entry (from a campaign run without the check)
+        is rerun with it, and its new line replaces the old one.
 
     Returns
     -------
@@ -1224,6 +1393,9 @@ def run_campaign(
         On a bad argument (naming it), or a corrupt results file.
     CampaignError
         If Dask is needed but missing, or the scheduler cannot be reached.
+    DependencyError
+        With ``physics="mujoco"``, if MuJoCo is not installed here or on a Dask worker
+        (``pip install "mrs_convex[physics]"``); raised before any mission runs.
     KeyboardInterrupt
         On Ctrl-C: the records written so far stay in ``results.jsonl`` (whole lines),
         queued missions are cancelled and the pool's workers stopped at once; a rerun
@@ -1238,6 +1410,7 @@ def run_campaign(
     workers = _check_int("workers", workers, 0)
     if max_in_flight is not None:
         max_in_flight = _check_int("max_in_flight", max_in_flight, 1)
+    physics_info = _physics_setup(physics, runner)  # DependencyError before any mission
     if generator is None or runner is None:
         defaults = _default_generator_runner()
         generator = generator or defaults[0]
@@ -1254,7 +1427,7 @@ def run_campaign(
     results_path = out / RESULTS_FILE
     if not resume and results_path.exists():
         results_path.unlink()
-    ledger = _Ledger.scan(results_path)
+    ledger = _Ledger.scan(results_path, physics)
     if ledger.seeds - {seed}:
         raise InvalidInputError(
             f"{results_path} holds a campaign with seed(s) {sorted(ledger.seeds)}, not "
@@ -1276,11 +1449,15 @@ def run_campaign(
             generator,
             runner,
             logging.ERROR if quiet else None,
+            physics,
         )
         del ledger
         stream: Iterator[dict[str, Any]]
         if scheduler is not None:  # connect first: no results file for an unusable cluster
-            stream = _iter_dask(tasks, *_dask_client(scheduler), max_in_flight)
+            client, owned = _dask_client(scheduler)
+            if physics != "none":
+                _check_cluster_physics(client, owned)
+            stream = _iter_dask(tasks, client, owned, max_in_flight)
         else:
             stream = _iter_local(tasks, workers, max_in_flight)
         bar = _progress(todo, progress)
@@ -1308,10 +1485,79 @@ def run_campaign(
         "backend": "dask" if scheduler is not None else f"process pool ({workers} workers)",
         "ran": ran,
         "skipped": skipped,
+        "physics": physics_info,
     }
     write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True) + "\n")
     figures = _plot_stats(stats, out) if plots and stats else []
     return CampaignResult(out, summary, ran, skipped, figures, n_missions, settings)
+
+
+def _physics_setup(physics: Any, runner: MissionRunner | None) -> dict[str, Any]:
+    """Check the ``physics`` argument (and MuJoCo); the summary's description of the check."""
+    if physics not in PHYSICS_ENGINES:
+        raise InvalidInputError(f"physics must be one of {PHYSICS_ENGINES}, got {physics!r}")
+    if physics == "none":
+        return {"engine": "none"}
+    import inspect
+
+    from .physics import ObjectDynamics, ReplayThresholds, require_mujoco
+
+    mujoco = require_mujoco()  # DependencyError naming pip install "mrs_convex[physics]"
+    if runner is not None:
+        try:
+            params = inspect.signature(runner).parameters.values()
+        except (TypeError, ValueError):  # a builtin without a signature: let it try
+            params = None
+        if params is not None and not any(
+            p.name == "physics" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params
+        ):
+            raise InvalidInputError(
+                f"physics={physics!r} needs a runner that accepts a 'physics' keyword and "
+                "returns mrs_convex.campaign.physics_metrics(...) of its mission; "
+                f"{getattr(runner, '__name__', runner)!r} does not"
+            )
+    return {
+        "engine": physics,
+        "mujoco_version": str(mujoco.__version__),
+        "thresholds": ReplayThresholds().as_dict(),
+        "dynamics": ObjectDynamics().as_dict(),
+        "interpolation": "smooth",
+    }
+
+
+def _physics_probe() -> str | None:
+    """Run on every Dask worker: ``None`` if MuJoCo imports there, else the error message."""
+    try:
+        from .physics import require_mujoco
+
+        require_mujoco()
+    except MrsConvexError as exc:
+        return str(exc)
+    return None
+
+
+def _check_cluster_physics(client: Any, owned: bool) -> None:
+    """Raise :class:`DependencyError` if a Dask worker cannot run the MuJoCo check."""
+    from .exceptions import DependencyError
+
+    try:
+        answers = client.run(_physics_probe)
+    except Exception as exc:
+        if owned:
+            client.close()
+        raise CampaignError(
+            f"cannot ask the Dask workers whether MuJoCo is installed: {exc}"
+        ) from exc
+    bad = {str(w): msg for w, msg in answers.items() if msg}
+    if bad:
+        if owned:
+            client.close()
+        first = next(iter(bad.values()))
+        raise DependencyError(
+            f"{len(bad)} of {len(answers)} Dask worker(s) cannot run the physics check "
+            f"(e.g. {next(iter(bad))}): {first}",
+            extra="physics",
+        )
 
 
 def _summarize_file(
@@ -1396,6 +1642,10 @@ def _stats(values: Sequence[float]) -> dict[str, float | None]:
     )
 
 
+#: Status of a record's physics entry -> its counter in the summary (others: "errors").
+_PHYSICS_STATUS = {"replayed": "replayed", "no motion": "no_motion", "not run": "not_run"}
+
+
 class _SettingStats:
     """Running aggregate of one safety setting's records (what :func:`summarize` reports).
 
@@ -1422,6 +1672,30 @@ class _SettingStats:
         self.by_robots: dict[int, list[int]] = {}  # n -> [missions, successes]
         self.reasons: Counter[str] = Counter()
         self.error_types: Counter[Any] = Counter()
+        # the physics check (records with a ``physics`` entry only)
+        self.physics: Counter[str] = Counter()
+        self.physics_slip = array.array("d")  # max slip of each replayed mission, m
+        self.physics_tilt = array.array("d")  # max tilt, deg
+        self.physics_wall = array.array("d")
+
+    def _add_physics(self, e: Mapping[str, Any], wall: Any) -> None:
+        """Count one record's physics entry (see :func:`physics_metrics`)."""
+        c = self.physics
+        c["checked"] += 1
+        status = _PHYSICS_STATUS.get(str(e.get("status")), "errors")
+        c[status] += 1
+        if status == "replayed":
+            c["holds"] += bool(e.get("holds"))
+            c["slips"] += e.get("t_slip") is not None  # max slip > ReplayThresholds.slip
+            c["tilts"] += e.get("t_tilt") is not None  # max tilt > ReplayThresholds.tilt
+            c["falls"] += bool(e.get("fell"))
+            c["lost_support"] += bool(e.get("lost_robots"))
+            if e.get("max_slip") is not None:
+                self.physics_slip.append(float(e["max_slip"]))
+            if e.get("max_tilt") is not None:
+                self.physics_tilt.append(float(e["max_tilt"]))
+        if wall is not None:
+            self.physics_wall.append(float(wall))
 
     def add(self, r: Mapping[str, Any]) -> None:
         """Count one record."""
@@ -1458,11 +1732,14 @@ class _SettingStats:
             self.reasons[failure_class(r["failure"])] += 1
         if status == "error":
             self.error_types[(r.get("error") or {}).get("type")] += 1
+        entry = r.get("physics")
+        if isinstance(entry, Mapping):
+            self._add_physics(entry, r.get("physics_wall"))
 
     def result(self) -> dict[str, Any]:
         """The setting's summary (see :func:`summarize`)."""
         n, status, wall = self.n, self.status, np.asarray(self.wall, dtype=float)
-        return {
+        out = {
             "missions": n,
             "success": status.get("success", 0),
             "failure": status.get("failure", 0),
@@ -1498,6 +1775,35 @@ class _SettingStats:
                 for k, (m, ok) in sorted(self.by_robots.items())
             },
         }
+        if self.physics["checked"]:
+            out["physics"] = self._physics_result()
+        return out
+
+    def _physics_result(self) -> dict[str, Any]:
+        c, pw = self.physics, np.asarray(self.physics_wall, dtype=float)
+        return {
+            **{
+                k: int(c[k])
+                for k in (
+                    "checked",
+                    "replayed",
+                    "no_motion",
+                    "not_run",
+                    "errors",
+                    "holds",
+                    "slips",
+                    "tilts",
+                    "falls",
+                    "lost_support",
+                )
+            },
+            "max_slip": _stats(self.physics_slip),
+            "max_tilt": _stats(self.physics_tilt),
+            "wall_time": {
+                "total": float(pw.sum()),
+                "mean": float(pw.mean()) if pw.size else None,
+            },
+        }
 
     def _count(self, key: str) -> dict[str, int]:
         missions, steps = self.counted[key]
@@ -1525,6 +1831,13 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     number of missions concerned and the total number of steps; formation-solve failures;
     statistics of the minimum clearance, boundary and balance margins (m); failure reasons;
     error types; wall time (s); and the success rate by robot count.
+
+    Records with a physics check (:func:`physics_metrics`) add ``physics``: how many were
+    ``checked``, ``replayed``, had ``no_motion``, were ``not_run`` (the mission raised) or
+    whose replay raised (``errors``); of the replayed ones, how many ``holds`` (slip <= 1
+    cm, tilt <= 0.5 deg, no fall), ``slips`` (max slip > 1 cm), ``tilts`` (max tilt > 0.5
+    deg), ``falls`` and ``lost_support`` (a robot lost contact while it should support);
+    statistics of the max slip (m) and max tilt (deg); and the physics wall time (s).
 
     The records are consumed one at a time (any iterable, e.g. :func:`iter_records`).
 
@@ -1581,6 +1894,43 @@ def format_summary(summary: Mapping[str, Any]) -> str:
             ),
         ),
     ]
+    if any("physics" in settings[n] for n in names):
+
+        def phys(get: Callable[[Mapping[str, Any]], str]) -> Callable[[Mapping[str, Any]], str]:
+            return lambda s: get(s["physics"]) if "physics" in s else "-"
+
+        rows += [
+            (
+                "physics: replayed/no motion/not run/err",
+                phys(lambda p: f"{p['replayed']}/{p['no_motion']}/{p['not_run']}/{p['errors']}"),
+            ),
+            ("physics: holds (missions)", phys(lambda p: str(p["holds"]))),
+            ("physics: slip > 1 cm (missions)", phys(lambda p: str(p["slips"]))),
+            ("physics: tilt > 0.5 deg (missions)", phys(lambda p: str(p["tilts"]))),
+            ("physics: fell (missions)", phys(lambda p: str(p["falls"]))),
+            ("physics: lost a support (missions)", phys(lambda p: str(p["lost_support"]))),
+            (
+                "physics: median max slip [mm]",
+                phys(
+                    lambda p: _fmt(
+                        None if p["max_slip"]["median"] is None else 1e3 * p["max_slip"]["median"],
+                        ".1f",
+                    )
+                ),
+            ),
+            (
+                "physics: median max tilt [deg]",
+                phys(lambda p: _fmt(p["max_tilt"]["median"], ".2f")),
+            ),
+            (
+                "physics wall total / mean [s]",
+                phys(
+                    lambda p: "{:.1f} / {:.3f}".format(
+                        p["wall_time"]["total"], p["wall_time"]["mean"] or 0.0
+                    )
+                ),
+            ),
+        ]
     width = max(len(r[0]) for r in rows)
     cols = [f"safety {n}" for n in names]
     colw = max([len(c) for c in cols] + [12])
@@ -1597,12 +1947,16 @@ def plot_campaign(
 ) -> list[Path]:
     """Histograms of the minimum margins and success rate by robot count, as PNG files.
 
+    With physics checks in the records, also ``physics.png``: histograms of each
+    replayed mission's max slip and max tilt (log scale, the 1 cm / 0.5 deg thresholds
+    marked) and the missions that slipped, tilted, fell or held, per setting.
+
     Parameters
     ----------
     records
         Campaign records (consumed one at a time).
     out_dir
-        Directory for ``margins.png`` and ``success_by_robots.png``.
+        Directory for ``margins.png``, ``success_by_robots.png`` (and ``physics.png``).
 
     Returns
     -------
@@ -1672,4 +2026,59 @@ def _plot_stats(stats: Mapping[str, _SettingStats], out: Path) -> list[Path]:
     paths.append(out / "success_by_robots.png")
     _save_figure(fig, paths[-1])
     plt.close(fig)
+    if any(stats[s].physics["checked"] for s in settings):
+        paths.append(_plot_physics(stats, out, colors))
     return paths
+
+
+def _plot_physics(stats: Mapping[str, _SettingStats], out: Path, colors: Mapping[str, str]) -> Path:
+    """``physics.png``: max slip / max tilt histograms and the physics counts per setting."""
+    import matplotlib.pyplot as plt
+
+    from .physics import ReplayThresholds
+
+    th = ReplayThresholds()
+    settings = [s for s in stats if stats[s].physics["checked"]]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for ax, attr, limit, scale, title in (
+        (axes[0], "physics_slip", th.slip * 1e3, 1e3, "max slip of the object [mm]"),
+        (axes[1], "physics_tilt", th.tilt, 1.0, "max tilt of the object [deg]"),
+    ):
+        data = {s: np.asarray(getattr(stats[s], attr), dtype=float) * scale for s in settings}
+        allv = np.concatenate([v for v in data.values()] + [np.zeros(0)])
+        allv = allv[allv > 0]
+        if allv.size:
+            lo, hi = min(float(allv.min()), limit) / 2, max(float(allv.max()), limit) * 2
+            bins = np.geomspace(lo, hi, 31)
+            for s in settings:
+                v = np.clip(data[s], lo, None)
+                if v.size:
+                    ax.hist(v, bins=bins, alpha=0.55, color=colors[s], label=f"safety {s}")
+            ax.set_xscale("log")
+        ax.axvline(limit, color="k", lw=0.8, ls="--", label=f"threshold {limit:g}")
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel("replayed missions")
+        ax.legend(fontsize=8)
+    ax = axes[2]
+    keys = ("holds", "slips", "tilts", "falls", "lost_support")
+    labels = ("holds", "slip > 1 cm", "tilt > 0.5°", "fell", "lost support")
+    width = 0.8 / max(len(settings), 1)
+    xs = np.arange(len(keys), dtype=float)
+    for j, s in enumerate(settings):
+        c = stats[s].physics
+        ax.bar(
+            xs + (j - (len(settings) - 1) / 2) * width,
+            [c[k] for k in keys],
+            width=width,
+            color=colors[s],
+            label=f"safety {s} ({c['replayed']} replayed)",
+        )
+    ax.set_xticks(xs, labels, fontsize=8)
+    ax.set_ylabel("missions")
+    ax.set_title("MuJoCo replay of every mission", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "physics.png"
+    _save_figure(fig, path)
+    plt.close(fig)
+    return path

@@ -22,8 +22,9 @@ Subcommands
     one run (``DIR/manifest.json`` lists what was written; the next run removes it).
 ``physics LOG.json --out DIR [--mass KG] [--h M] [--mu MU] [--each-stage]``
     Replay a simulate log in MuJoCo (optional extra ``physics``): slip, tilt, falls.
-``campaign --missions N --out DIR [--workers K | --scheduler ADDRESS]``
-    Monte Carlo fault campaign, streamed to ``DIR/results.jsonl`` (resumable).
+``campaign --missions N --out DIR [--workers K | --scheduler ADDRESS] [--physics mujoco]``
+    Monte Carlo fault campaign, streamed to ``DIR/results.jsonl`` (resumable); with
+    ``--physics mujoco`` every mission is also replayed in MuJoCo (slips, tilts, falls).
 """
 
 from __future__ import annotations
@@ -371,6 +372,14 @@ def _add_campaign(sub: Any) -> None:
         metavar="INDEX",
         help="write mission INDEX as DIR/mission-SEED-INDEX.toml (for simulate) and exit",
     )
+    p.add_argument(
+        "--physics",
+        choices=["none", "mujoco"],
+        default="none",
+        help="mujoco: replay every mission in MuJoCo in its worker and count slips over "
+        '1 cm, tilts over 0.5 deg and falls (needs pip install "mrs_convex[physics]"); '
+        "default none",
+    )
     p.set_defaults(func=cmd_campaign)
 
 
@@ -401,6 +410,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             resume=not args.fresh,
             quiet=args.verbose == 0,
             max_in_flight=args.max_in_flight,
+            physics=args.physics,
         )
     except KeyboardInterrupt:
         sys.stderr.write(
