@@ -2034,15 +2034,16 @@ def _plot_stats(stats: Mapping[str, _SettingStats], out: Path) -> list[Path]:
 def _plot_physics(stats: Mapping[str, _SettingStats], out: Path, colors: Mapping[str, str]) -> Path:
     """``physics.png``: max slip / max tilt histograms and the physics counts per setting."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     from .physics import ReplayThresholds
 
     th = ReplayThresholds()
     settings = [s for s in stats if stats[s].physics["checked"]]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    for ax, attr, limit, scale, title in (
-        (axes[0], "physics_slip", th.slip * 1e3, 1e3, "max slip of the object [mm]"),
-        (axes[1], "physics_tilt", th.tilt, 1.0, "max tilt of the object [deg]"),
+    for ax, attr, limit, scale, unit, title in (
+        (axes[0], "physics_slip", th.slip * 1e3, 1e3, "mm", "max slip of the object [mm]"),
+        (axes[1], "physics_tilt", th.tilt, 1.0, "deg", "max tilt of the object [deg]"),
     ):
         data = {s: np.asarray(getattr(stats[s], attr), dtype=float) * scale for s in settings}
         allv = np.concatenate([v for v in data.values()] + [np.zeros(0)])
@@ -2055,7 +2056,8 @@ def _plot_physics(stats: Mapping[str, _SettingStats], out: Path, colors: Mapping
                 if v.size:
                     ax.hist(v, bins=bins, alpha=0.55, color=colors[s], label=f"safety {s}")
             ax.set_xscale("log")
-        ax.axvline(limit, color="k", lw=0.8, ls="--", label=f"threshold {limit:g}")
+            ax.xaxis.set_minor_formatter(NullFormatter())  # no overlapping minor labels
+        ax.axvline(limit, color="k", lw=0.8, ls="--", label=f"threshold {limit:g} {unit}")
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("replayed missions")
         ax.legend(fontsize=8)
