@@ -25,6 +25,13 @@ Execution backends:
 
 A mission that raises is recorded with ``status="error"`` and its exception type and
 message -- never lost, never fatal to the campaign.
+
+Physics check (``physics="mujoco"``, optional extra ``physics``): each worker replays the
+mission it just ran in MuJoCo (:func:`physics_metrics`, from the result in memory), the
+record gets a ``physics`` entry (verdict, max slip and tilt, fall, first slip time, lost
+supports) and the summary counts slips over 1 cm, tilts over 0.5 deg and falls per
+setting. Without MuJoCo, :func:`run_campaign` raises
+:class:`~mrs_convex.exceptions.DependencyError` before any mission runs.
 """
 
 from __future__ import annotations

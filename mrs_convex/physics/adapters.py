@@ -389,7 +389,8 @@ def _from_dict(d: Mapping[str, Any], r: float | None, where: str) -> MotionRecor
             f"{where}: a campaign result (mission {d['index']}, seed {d['seed']}) holds no "
             "per-step motion; export the mission with `mrs-convex campaign --seed "
             f"{d['seed']} --export {d['index']} --out DIR`, run it with `mrs-convex "
-            "simulate`, and replay that log.json"
+            "simulate`, and replay that log.json (or run the campaign with `--physics "
+            "mujoco`: every mission replayed in its worker)"
         )
     keys = sorted(str(k) for k in d)[:12]
     raise InvalidInputError(
