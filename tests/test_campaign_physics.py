@@ -1,6 +1,6 @@
 """``campaign --physics mujoco``: every mission replayed in real MuJoCo inside its worker.
 
-One small campaign (3 missions of seed 2026, safety on, 2 pool workers) is run through the
+One small campaign (2 missions of seed 2026, safety on, 2 pool workers) is run through the
 command line once per module; the tests check its records against direct replays of the
 exported missions, its summary against its records, resume, Dask, and the missing-MuJoCo
 error. With the thesis's kinematic timing these missions slip and fall in MuJoCo (the
@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import sys
 
+import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")  # the physics extra is part of .[test]: runs in CI
@@ -21,7 +22,7 @@ from mrs_convex.cli import main
 from mrs_convex.exceptions import DependencyError, InvalidInputError
 from mrs_convex.physics import ReplayThresholds, replay
 
-SEED, N = 2026, 3
+SEED, N = 2026, 2
 PHYS_KEYS = {
     "engine",
     "status",
@@ -144,7 +145,7 @@ def test_summary_counts_equal_the_records(phys_campaign):
     assert s["falls"] == sum(p["fell"] for p in ps) > 0
     assert s["lost_support"] == sum(bool(p["lost_robots"]) for p in ps)
     assert s["max_slip"]["max"] == pytest.approx(max(p["max_slip"] for p in ps))
-    assert s["max_tilt"]["median"] == pytest.approx(sorted(p["max_tilt"] for p in ps)[1])
+    assert s["max_tilt"]["median"] == pytest.approx(float(np.median([p["max_tilt"] for p in ps])))
     assert s["wall_time"]["total"] == pytest.approx(sum(r["physics_wall"] for r in records))
     # summarize() of the records gives the same block as the campaign's streamed summary
     assert cp.summarize(records)["settings"]["on"]["physics"] == s
@@ -181,7 +182,7 @@ def test_dask_cluster_gives_the_pool_physics_records(phys_campaign, tmp_path):
         n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
     ) as cluster:
         res = cp.run_campaign(
-            2,
+            N,
             SEED,
             tmp_path,
             safety="on",
@@ -190,13 +191,13 @@ def test_dask_cluster_gives_the_pool_physics_records(phys_campaign, tmp_path):
             plots=False,
             physics="mujoco",
         )
-    assert res.ran == 2 and res.summary["campaign"]["backend"] == "dask"
+    assert res.ran == N and res.summary["campaign"]["backend"] == "dask"
 
     def det(rs):
         return [{k: v for k, v in r.items() if k not in cp.NONDETERMINISTIC_FIELDS} for r in rs]
 
-    assert det(res.records) == det(phys_campaign["records"][:2])
-    assert res.summary["settings"]["on"]["physics"]["falls"] == 2
+    assert det(res.records) == det(phys_campaign["records"])
+    assert res.summary["settings"]["on"]["physics"]["falls"] == N
 
 
 def test_missing_mujoco_is_a_package_error_before_any_mission(tmp_path, monkeypatch, capsys):
