@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import importlib
 import logging
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
@@ -100,6 +102,30 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .reposition import ReconfigurationResult, RobotMove, reconfigure
     from .safety import SafetyFilter, SafetyResult
     from .transport import TransportResult, mrs_temporary_target, transport
+
+
+class _Package(types.ModuleType):
+    """The package module, keeping exported functions ahead of same-named submodules.
+
+    ``mrs_convex.transport`` is both a submodule and the function it exports. Python's
+    import system binds a submodule onto its package after the submodule's first import,
+    which would turn ``mrs_convex.transport`` from the function into the module as soon as
+    any stage imported it (so ``mc.transport(...)`` depended on call order). Here the
+    package keeps the exported object instead; the module stays in ``sys.modules``
+    (``from mrs_convex.transport import TransportResult`` works as usual).
+    """
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if (
+            isinstance(value, types.ModuleType)
+            and _EXPORTS.get(name) == name
+            and value.__name__ == f"{__name__}.{name}"
+        ):
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str) -> Any:
