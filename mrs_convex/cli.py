@@ -74,12 +74,26 @@ def write_atomic(path: str | os.PathLike[str], data: str | bytes) -> Path:
     return fileio.write_atomic(dest, data)
 
 
+def _check_figure_format(path: str | os.PathLike[str]) -> str:
+    """The matplotlib format named by ``path``'s suffix, or a :class:`CliError` listing them."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in formats:
+        raise CliError(
+            f"cannot draw {path}: unknown figure format {fmt!r} (use one of "
+            f"{', '.join(sorted(formats))})"
+        )
+    return fmt
+
+
 def save_figure_atomic(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:
     """Save a matplotlib figure atomically (format from the suffix of ``path``)."""
     import io
 
     dest = Path(path)
-    fmt = dest.suffix.lstrip(".").lower() or "png"
+    fmt = _check_figure_format(dest)
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, **kwargs)
     return write_atomic(dest, buf.getvalue())
@@ -195,6 +209,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     }
     params = FormationParams(**overrides)
     faulty = args.faulty or None
+    if args.plot:
+        _check_figure_format(args.plot)  # before the solve, not after
     result = solve_formation(
         polygon,
         args.robots,
@@ -596,6 +612,38 @@ def _previous_outputs(out: Path, force: bool) -> list[str]:
     return [n for n in names if n and n == Path(n).name and n not in (".", "..", MANIFEST)]
 
 
+def _check_output_dir(out: Path) -> None:
+    """Refuse an ``--out`` DIR that cannot be written, before any work is done.
+
+    A writable DIR (or parent, for a new DIR) is probed with a temporary file, which is
+    removed at once: permission bits alone do not say (root, read-only mounts, /proc).
+    """
+    import tempfile
+
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out} exists and is not a directory")
+    probe_dir = out if out.exists() else out.parent
+    if not probe_dir.is_dir():
+        raise CliError(f"--out {out}: parent directory {out.parent} does not exist")
+    try:
+        with tempfile.TemporaryFile(dir=probe_dir):
+            pass
+    except OSError as exc:
+        raise CliError(f"--out {out}: cannot write in {probe_dir} ({exc.strerror})") from None
+
+
+def _add_to_manifest(out: Path, names: Sequence[str]) -> None:
+    """List ``names`` in DIR's simulate manifest, if there is one (so the next run removes them)."""
+    try:
+        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        files = data["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    if isinstance(files, list):
+        data["files"] = sorted(set(files) | set(names))
+        write_atomic(out / MANIFEST, json.dumps(data, indent=2) + "\n")
+
+
 def _write_manifest(out: Path, names: Sequence[str], scenario: Any) -> None:
     payload = {"written_by": "mrs-convex simulate", "scenario": scenario, "files": list(names)}
     write_atomic(out / MANIFEST, json.dumps(payload, indent=2) + "\n")
@@ -610,11 +658,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)  # ScenarioError -> exit 2, nothing written
     if args.animate and (args.fps <= 0 or args.frames < 2):
         raise CliError(f"--fps must be > 0 and --frames >= 2, got {args.fps} and {args.frames}")
+    if args.animate and scenario.kind == "formation":
+        raise CliError(
+            "--animate: a formation scenario has no motion to animate (drop --animate; "
+            "the formation is drawn in DIR/formation.png)"
+        )
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a directory")
-    if not out.exists() and not out.parent.exists():
-        raise CliError(f"--out {out}: parent directory {out.parent} does not exist")
+    _check_output_dir(out)
     previous = _previous_outputs(out, args.force)  # refused before the run, not after
     safety = None if args.safety is None else args.safety == "on"
     bar = None
@@ -720,10 +770,7 @@ def cmd_physics(args: argparse.Namespace) -> int:
 
     physics.require_mujoco()  # DependencyError (exit 2) before anything is written
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a directory")
-    if not out.exists() and not out.parent.exists():
-        raise CliError(f"--out {out}: parent directory {out.parent} does not exist")
+    _check_output_dir(out)
     overrides = {
         k: v for k, v in (("mass", args.mass), ("h", args.h), ("mu", args.mu)) if v is not None
     }
@@ -737,6 +784,8 @@ def cmd_physics(args: argparse.Namespace) -> int:
     )
     out.mkdir(exist_ok=True)
     written = physics.write_report(report, out, plots=not args.no_plots)
+    # Written into a simulate DIR: listed in its manifest, so that DIR still holds one run.
+    _add_to_manifest(out, [Path(p).name for p in written])
     sys.stdout.write(report.summary() + "\n")
     sys.stdout.write("  wrote " + ", ".join(str(p) for p in written) + "\n")
     return 0 if report.holds else 1

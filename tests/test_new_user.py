@@ -215,3 +215,48 @@ def test_package_warnings_reach_stderr_only_when_logging_is_configured(tmp_path,
         assert "torn last line" in run.stderr  # the warning exists and is logged
     else:
         assert run.stderr == ""
+
+
+# -- found by a second new-user trial --------------------------------------------------------
+
+
+def test_animate_on_a_formation_scenario_is_refused_before_anything_is_written(tmp_path, capsys):
+    out = tmp_path / "anim"
+    argv = ["simulate", str(EXAMPLES / "formation.toml"), "--out", str(out), "--animate",
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 2
+    assert "no motion to animate" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_simulate_refuses_an_unwritable_out_before_the_run(capsys):
+    argv = ["simulate", str(EXAMPLES / "transport.toml"), "--out", "/proc/mrs_convex_nope",
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "cannot write in /proc" in err and "Traceback" not in err
+
+
+def test_solve_refuses_an_unknown_plot_format_before_solving(tmp_path, capsys):
+    obj = tmp_path / "tri.json"
+    obj.write_text(json.dumps({"vertices": [[0, 0], [4, 0], [0, 4]]}))
+    plot = tmp_path / "out.txt"
+    assert main(["solve", str(obj), "--robots", "4", "--plot", str(plot)]) == 2
+    captured = capsys.readouterr()
+    assert "unknown figure format 'txt'" in captured.err and "png" in captured.err
+    assert "objective" not in captured.out  # refused before the solve
+    assert not plot.exists()
+
+
+def test_physics_files_written_into_a_simulate_dir_are_listed_and_replaced(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    out = tmp_path / "run"
+    base = ["--out", str(out), "--no-progress"]
+    assert main(["simulate", str(EXAMPLES / "transport.toml"), *base]) == 0
+    main(["physics", str(out / "log.json"), "--out", str(out), "--no-plots"])
+    listed = set(json.loads((out / MANIFEST).read_text())["files"])
+    assert {"physics.json", "physics.txt"} <= listed
+    assert main(["simulate", str(EXAMPLES / "formation.toml"), *base]) == 0
+    left = set(os.listdir(out))
+    assert "physics.json" not in left and "physics.txt" not in left
+    capsys.readouterr()
