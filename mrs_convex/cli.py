@@ -178,7 +178,10 @@ def _add_solve(sub: Any) -> None:
         action="append",
         default=[],
         metavar="X,Y",
-        help="position of a faulty robot (repeatable), Eq. 3.1",
+        help=(
+            "position of a faulty robot (repeatable), Eq. 3.1; the solve keeps --margin as "
+            "given (the reconfiguration stage raises it to r, see README)"
+        ),
     )
     p.add_argument("--method", default="scp", choices=["scp", "slsqp"], help="solver method")
     p.add_argument(
