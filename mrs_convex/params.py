@@ -294,10 +294,12 @@ class SafetyParams(_Params):
     balance_margin
         Distance the object's centroid keeps inside the support hull while a robot moves, m.
     backend
-        qpsolvers backend name (``"daqp"`` by default, chosen by measurement), or
-        ``"cvxpy"`` for the cvxpy parameter problem.
+        QP backend, a name of the package's registry (:mod:`mrs_convex.qp`):
+        ``"direct:daqp"`` by default (DAQP called directly, chosen by measurement),
+        ``"qpsolvers:<name>"`` or ``"cvxpy[:<SOLVER>]"``.
     fallback
-        Backend that re-solves a QP whose answer failed verification (``None``: none).
+        Backend that re-solves a QP whose answer failed verification (``None``: none;
+        default ``"direct:daqp"``).
     verify_tol
         Largest violation of a constraint row or speed bound accepted in a backend's
         answer, m/s (rows have unit normals; one step then errs by ``verify_tol * dt`` m).
@@ -310,8 +312,8 @@ class SafetyParams(_Params):
     boundary_margin: float = 0.0
     clearance: float | None = None
     balance_margin: float = 0.02
-    backend: str = "daqp"
-    fallback: str | None = "daqp"
+    backend: str = "direct:daqp"
+    fallback: str | None = "direct:daqp"
     verify_tol: float = 1e-6
     slack_weight: float = 1e4
 

@@ -78,13 +78,20 @@ met at the start of a move. Then:
    status ``"hold"`` and a ``reason`` naming the violated barriers. The caller records a
    ``safety_hold`` (or ``safety_relaxed``) event. A command is never returned unverified.
 
-Backends: ``"daqp"`` (default, chosen by measurement: the dual active-set solver DAQP
-called directly on preallocated dense arrays), ``"qpsolvers/<name>"`` or any bare
-qpsolvers name (``"osqp"``, ``"proxqp"``, ``"quadprog"``, ``"piqp"``, ``"clarabel"``,
-``"highs"``, ``"ecos"``, ``"scs"``, ...) through :func:`qpsolvers.solve_problem`, and
-``"cvxpy"`` / ``"cvxpy/<SOLVER>"``: a cvxpy Parameter (DPP) problem built once per shape
-(rows padded to a power of two) and re-solved. Dense matrices go to the dense solvers,
-CSC matrices to the sparse-only ones (OSQP, SCS, Clarabel, HiGHS). Measured with
+The rows come from small barrier classes (:mod:`mrs_convex.barriers`: ``KeepIn``,
+``ObstacleClearance``, ``PairClearance``, ``BalanceCone``), each declaring h and its
+Jacobian; each filter method composes the ones it needs and stacks their rows.
+
+Backends come from the package's QP registry (:mod:`mrs_convex.qp`, shared with the
+formation SCP), named ``"family:solver"``: ``"direct:daqp"`` (default, chosen by
+measurement: the dual active-set solver DAQP called directly on preallocated dense
+arrays), ``"qpsolvers:<name>"`` (``osqp``, ``proxqp``, ``quadprog``, ``piqp``,
+``clarabel``, ``highs``, ``ecos``, ``scs``, ... through :func:`qpsolvers.solve_qp`; a
+bare name such as ``"quadprog"`` means this family) and ``"cvxpy"`` /
+``"cvxpy:<SOLVER>"`` (a cvxpy Parameter problem built once per shape, rows padded to a
+power of two). The old spellings ``"daqp"`` (now ``qpsolvers:daqp``; use
+``"direct:daqp"`` for the direct call) and ``"qpsolvers/<name>"`` (read with a
+DeprecationWarning) still work. Measured with
 :func:`mrs_convex.bench.safety.bench_safety` (n = 12 robots, 10 obstacles, every step
 solving, median wall time per step on a loaded 2-core machine): DAQP direct 45-110 us
 (mover / transport / 12 movers), quadprog 75-140 us, PIQP 90-190 us, DAQP through
@@ -97,15 +104,22 @@ from __future__ import annotations
 import logging
 import math
 import time
-import warnings
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import InvalidInputError, SolverError
+from . import qp
+from .barriers import (
+    BalanceCone,
+    KeepIn,
+    ObstacleClearance,
+    PairClearance,
+    Rows,
+    stack_rows,
+)
+from .exceptions import InvalidInputError
 from .geometry import ConvexPolygon, as_point, as_points, balance_halfplanes
 from .params import IAPFParams, SafetyParams
 
@@ -116,37 +130,12 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 Status = Literal["ok", "relaxed", "hold"]
 
-#: "Infinity" passed to DAQP for one-sided rows.
-_BIG = 1e30
-#: Centre distances below this have no direction (robot on top of an obstacle), m.
-_MIN_DIST = 1e-12
 
-#: Backend settings passed through qpsolvers (tight enough to pass verification).
-_QPSOLVERS_SETTINGS: dict[str, dict[str, Any]] = {
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000},
-    "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9},
-    "proxqp": {"eps_abs": 1e-9},
-    "piqp": {"eps_abs": 1e-9, "eps_rel": 1e-9},
-}
-_SPARSE_ONLY = {"osqp", "scs", "clarabel", "highs"}
-
-
-def available_backends() -> list[str]:
-    """Backend names :class:`SafetyFilter` accepts on this machine.
-
-    ``"daqp"`` (direct), ``"qpsolvers/<name>"`` for every installed qpsolvers backend, and
-    ``"cvxpy"`` (CLARABEL through a cvxpy parameter problem) if cvxpy is installed.
-    """
-    import qpsolvers
-
-    names = ["daqp"] + [f"qpsolvers/{s}" for s in sorted(qpsolvers.available_solvers)]
-    try:
-        import cvxpy  # noqa: F401
-    except ImportError:  # pragma: no cover - cvxpy is a dependency
-        pass
-    else:
-        names.append("cvxpy")
-    return names
+def available_backends() -> dict[str, list[str]]:
+    """Installed QP backends per family, :func:`mrs_convex.qp.available_backends`:
+    ``{"direct": ["daqp"], "qpsolvers": [...], "cvxpy": [...]}``; a backend's name is
+    ``"<family>:<solver>"`` (:func:`mrs_convex.qp.backend_names` lists them)."""
+    return qp.available_backends()
 
 
 # --------------------------------------------------------------------------------------
@@ -235,198 +224,6 @@ class SafetyResult:
 
 
 # --------------------------------------------------------------------------------------
-# backends: minimise 1/2 x^T diag(w) x + f^T x  s.t.  A x >= b,  lb <= x <= ub
-# --------------------------------------------------------------------------------------
-class _Backend:
-    name: str = ""
-
-    def solve(
-        self,
-        f: FloatArray,
-        A: FloatArray,
-        b: FloatArray,
-        lb: FloatArray,
-        ub: FloatArray,
-        n_slack: int,
-        slack_weight: float,
-    ) -> tuple[FloatArray | None, float, str]:  # pragma: no cover - interface
-        raise NotImplementedError
-
-
-class _DaqpBackend(_Backend):
-    """DAQP called directly with preallocated dense arrays (no qpsolvers wrapper)."""
-
-    name = "daqp"
-
-    def __init__(self) -> None:
-        import daqp
-
-        self._daqp = daqp
-        self._H: dict[tuple[int, int, float], FloatArray] = {}
-        self._buf: dict[int, tuple[FloatArray, FloatArray, NDArray[np.intc]]] = {}
-
-    def solve(self, f, A, b, lb, ub, n_slack, slack_weight):  # type: ignore[override]
-        nv = f.shape[0]
-        key = (nv, n_slack, slack_weight)
-        H = self._H.get(key)
-        if H is None:
-            H = np.eye(nv)
-            if n_slack:
-                H[nv - n_slack :, nv - n_slack :] *= slack_weight
-            self._H[key] = H
-        m = nv + A.shape[0]
-        buf = self._buf.get(m)
-        if buf is None:
-            buf = (np.empty(m), np.empty(m), np.zeros(m, dtype=np.intc))
-            self._buf[m] = buf
-        bu, bl, sense = buf
-        bu[:nv] = ub
-        bu[nv:] = _BIG
-        bl[:nv] = lb
-        bl[nv:] = b
-        sense[:] = 0
-        t0 = time.perf_counter()
-        try:
-            x, _, flag, _ = self._daqp.solve(H, f, A, bu, bl, sense, primal_tol=1e-9)
-        except Exception as exc:  # daqp raises plain errors on malformed data
-            raise SolverError(f"DAQP failed: {exc}", backend=self.name) from exc
-        t = time.perf_counter() - t0
-        return (np.asarray(x, dtype=float) if flag > 0 else None), t, f"exitflag {flag}"
-
-
-class _QpsolversBackend(_Backend):
-    """Any installed qpsolvers backend through :func:`qpsolvers.solve_problem`."""
-
-    def __init__(self, solver: str) -> None:
-        import qpsolvers
-
-        if solver not in qpsolvers.available_solvers:
-            raise InvalidInputError(
-                f"SafetyParams.backend {solver!r}: qpsolvers backend not installed; "
-                f"available: {sorted(qpsolvers.available_solvers)}"
-            )
-        self._qp = qpsolvers
-        self.solver = solver
-        self.name = f"qpsolvers/{solver}"
-        self._sparse = solver in _SPARSE_ONLY
-        self._settings = _QPSOLVERS_SETTINGS.get(solver, {})
-        self._P: dict[tuple[int, int, float], Any] = {}
-
-    def solve(self, f, A, b, lb, ub, n_slack, slack_weight):  # type: ignore[override]
-        nv = f.shape[0]
-        key = (nv, n_slack, slack_weight)
-        P = self._P.get(key)
-        if P is None:
-            d = np.ones(nv)
-            if n_slack:
-                d[nv - n_slack :] = slack_weight
-            if self._sparse:
-                import scipy.sparse as sp
-
-                P = sp.diags(d, format="csc")
-            else:
-                P = np.diag(d)
-            self._P[key] = P
-        if A.shape[0]:
-            G: Any = -A
-            if self._sparse:
-                import scipy.sparse as sp
-
-                G = sp.csc_matrix(G)
-            h: Any = -b
-        else:
-            G = h = None
-        problem = self._qp.Problem(P, f, G, h, lb=lb, ub=ub)
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():  # infeasible QPs are expected: the caller decides
-                warnings.simplefilter("ignore")
-                sol = self._qp.solve_problem(problem, solver=self.solver, **self._settings)
-        except Exception as exc:
-            raise SolverError(f"{self.solver} failed: {exc}", backend=self.name) from exc
-        wall = time.perf_counter() - t0
-        raw = sol.solve_time if sol.solve_time is not None else wall
-        if not sol.found or sol.x is None:
-            return None, raw, "not found"
-        return np.asarray(sol.x, dtype=float), raw, "found"
-
-
-class _CvxpyBackend(_Backend):
-    """A cvxpy Parameter (DPP) problem per shape, built once and re-solved."""
-
-    def __init__(self, solver: str) -> None:
-        import cvxpy as cp
-
-        if solver not in cp.installed_solvers():
-            raise InvalidInputError(
-                f"SafetyParams.backend 'cvxpy/{solver}': solver not installed; "
-                f"available: {cp.installed_solvers()}"
-            )
-        self._cp = cp
-        self.solver = solver
-        self.name = f"cvxpy/{solver}"
-        self._problems: dict[tuple[int, int, int, float], tuple[Any, ...]] = {}
-
-    def _problem(self, nv: int, rows: int, n_slack: int, w: float) -> tuple[Any, ...]:
-        key = (nv, rows, n_slack, w)
-        entry = self._problems.get(key)
-        if entry is None:
-            cp = self._cp
-            x = cp.Variable(nv)
-            f = cp.Parameter(nv)
-            A = cp.Parameter((rows, nv))
-            b = cp.Parameter(rows)
-            lb = cp.Parameter(nv)
-            ub = cp.Parameter(nv)
-            weights = np.ones(nv)
-            if n_slack:
-                weights[nv - n_slack :] = w
-            objective = 0.5 * cp.sum(cp.multiply(weights, cp.square(x))) + f @ x
-            problem = cp.Problem(cp.Minimize(objective), [A @ x >= b, x >= lb, x <= ub])
-            entry = (problem, x, f, A, b, lb, ub)
-            self._problems[key] = entry
-        return entry
-
-    def solve(self, f, A, b, lb, ub, n_slack, slack_weight):  # type: ignore[override]
-        nv, r = f.shape[0], A.shape[0]
-        rows = 8
-        while rows < r:
-            rows *= 2
-        problem, x, fp, Ap, bp, lbp, ubp = self._problem(nv, rows, n_slack, slack_weight)
-        Apad = np.zeros((rows, nv))
-        Apad[:r] = A
-        bpad = np.full(rows, -1.0)  # padded rows read 0 >= -1
-        bpad[:r] = b
-        fp.value, Ap.value, bp.value, lbp.value, ubp.value = f, Apad, bpad, lb, ub
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                problem.solve(solver=self.solver)
-        except self._cp.error.SolverError as exc:
-            raise SolverError(f"cvxpy/{self.solver} failed: {exc}", backend=self.name) from exc
-        wall = time.perf_counter() - t0
-        stats = problem.solver_stats
-        # the solver's own time, never more than the whole call (clocks differ)
-        raw = min(stats.solve_time, wall) if stats is not None and stats.solve_time else wall
-        if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
-            return None, raw, str(problem.status)
-        return np.asarray(x.value, dtype=float), raw, str(problem.status)
-
-
-def _make_backend(name: str) -> _Backend:
-    if name == "daqp":
-        return _DaqpBackend()
-    if name == "cvxpy":
-        return _CvxpyBackend("CLARABEL")
-    if name.startswith("cvxpy/"):
-        return _CvxpyBackend(name.split("/", 1)[1])
-    if name.startswith("qpsolvers/"):
-        return _QpsolversBackend(name.split("/", 1)[1])
-    return _QpsolversBackend(name)
-
-
-# --------------------------------------------------------------------------------------
 # the filter
 # --------------------------------------------------------------------------------------
 def _point(value: ArrayLike, name: str) -> FloatArray:
@@ -461,17 +258,6 @@ def _inf_norm(x: FloatArray) -> float:
     if x.shape[0] == 2:
         return max(abs(float(x[0])), abs(float(x[1])))
     return float(np.abs(x).max())
-
-
-@dataclass
-class _Rows:
-    """Barrier rows ``A u >= b`` of one step, with what each row is (for reasons)."""
-
-    A: FloatArray
-    b: FloatArray
-    h: FloatArray  # barrier value of each row at the current state (m)
-    label: Callable[[int], str] = field(default=lambda r: f"row {r}")  # row -> name
-    tight: FloatArray | None = None  # slack column (balance rows), or None
 
 
 class SafetyFilter:
@@ -535,10 +321,13 @@ class SafetyFilter:
         self.v_max = float(iapf.v_max)
         #: rows with h >= _h_max hold for every u in the box (||a||_1 <= sqrt 2), m
         self._h_max = math.sqrt(2.0) * self.v_max / self.rate * (1.0 + 1e-12)
-        self.backend = _make_backend(safety.backend)
-        self._fallback: _Backend | None = None
-        if safety.fallback is not None and safety.fallback != safety.backend:
-            self._fallback = _make_backend(safety.fallback)
+        self.backend: qp.QPBackend = qp.make_backend(safety.backend)
+        self._fallback: qp.QPBackend | None = None
+        if safety.fallback is not None:
+            fallback = qp.make_backend(safety.fallback)
+            if fallback.name != self.backend.name:
+                self._fallback = fallback
+        self._P: dict[tuple[int, int], FloatArray] = {}
         # caches of what does not change while one robot moves
         self._bal_key: tuple[bytes, bytes] | None = None
         self._bal_val: tuple[FloatArray, FloatArray, FloatArray] | None = None
@@ -546,7 +335,7 @@ class SafetyFilter:
         self._clr_val: FloatArray = np.zeros((0, 2))
         self._box: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._pairs: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
-        self._last_qp: tuple[FloatArray, ...] | None = None
+        self._last_qp: qp.QPProblem | None = None  # for benchmarks: the QP just solved
 
     def __repr__(self) -> str:
         return (
@@ -598,48 +387,17 @@ class SafetyFilter:
         obs = _points(obstacles, "obstacles")
         sup = None if supports is None else _points(supports, "supports", allow_empty=False)
         clear = self._clearance_set(obs, sup)
-        k = self.rate
-        # keep-in
-        nrm = poly.inward_normals
-        s_edge = nrm @ qv - poly.offsets
-        h_in = s_edge - self.safety.boundary_margin
-        # clearance
-        diff = qv - clear
-        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        h_c = dist - self.rho
-        g = diff / np.maximum(dist, _MIN_DIST)[:, None]
-        # balance
+        keep_in = KeepIn(qv[None, :], poly, self.safety.boundary_margin, single=True)
+        clearance = ObstacleClearance(qv[None, :], clear, self.rho, single=True)
+        families: list[Any] = [keep_in, clearance]
         bal = self._balance(poly.centroid, sup, poly.diameter) if sup is not None else None
+        bal_margin = math.inf
         if bal is not None:
-            bn, bo, bt = bal
-            h_b = bn @ qv - bo
-            bal_margin = float(np.min(h_b + bt))
-            A = np.concatenate([nrm, g, bn])
-            h = np.concatenate([h_in, h_c, h_b])
-            tight = np.zeros(h.shape[0])
-            tight[-2:] = k * bt
-        else:
-            bal_margin = math.inf
-            A = np.concatenate([nrm, g])
-            h = np.concatenate([h_in, h_c])
-            tight = None
-        b = -k * h
-        nk = nrm.shape[0]
-        nc = clear.shape[0]
-        idx = np.flatnonzero(h < self._h_max)
-
-        def label(i: int) -> str:
-            r = int(idx[i])
-            if r < nk:
-                return f"edge {r}"
-            if r < nk + nc:
-                return f"clearance of point {clear[r - nk].tolist()}"
-            return f"balance half-plane {r - nk - nc}"
-
-        rows = _Rows(A[idx], b[idx], h[idx], label, None if tight is None else tight[idx])
-        if rows.tight is not None and not rows.tight.any():
-            rows.tight = None
-        margins = (float(dist.min()) if nc else math.inf, float(s_edge.min()), bal_margin)
+            cone = BalanceCone(qv, *bal)
+            bal_margin = cone.margin
+            families.append(cone)
+        rows = stack_rows([f.qp_rows(2, self.rate, self._h_max) for f in families], 2)
+        margins = (clearance.clearance, keep_in.boundary, bal_margin)
         return self._run(un, rows, margins, t0, shape=(2,))
 
     def filter_transport(
@@ -670,20 +428,9 @@ class SafetyFilter:
         Q = _points(robots, "robots", allow_empty=False)
         vn = _point(v_nom, "v_nom")
         obs = _points(obstacles, "obstacles")
-        n, m = Q.shape[0], obs.shape[0]
-        diff = (Q[:, None, :] - obs[None, :, :]).reshape(-1, 2)
-        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        h = dist - self.rho
-        idx = np.flatnonzero(h < self._h_max)
-        A = diff[idx] / np.maximum(dist[idx], _MIN_DIST)[:, None]
-
-        def label(i: int) -> str:
-            r = int(idx[i])
-            return f"robot row {r // m} clear of obstacle {r % m}"
-
-        hk = h[idx]
-        rows = _Rows(A, -self.rate * hk, hk, label)
-        margins = (float(dist.min()) if n * m else math.inf, math.inf, math.inf)
+        clearance = ObstacleClearance(Q, obs, self.rho, common=True)
+        rows = clearance.qp_rows(2, self.rate, self._h_max)
+        margins = (clearance.clearance, math.inf, math.inf)
         return self._run(vn, rows, margins, t0, shape=(2,))
 
     def filter_movers(
@@ -721,69 +468,18 @@ class SafetyFilter:
             raise InvalidInputError(f"U_nom must have shape {P.shape} like Q, got {U.shape}")
         poly = self._check_polygon(polygon)
         obs = _points(obstacles, "obstacles")
-        n, m, kk = P.shape[0], obs.shape[0], poly.k
-        rate = self.rate
-        # keep-in: (n, k)
-        nrm = poly.inward_normals
-        s_edge = P @ nrm.T - poly.offsets
-        h_in = (s_edge - self.safety.boundary_margin).ravel()
-        # clearance from obstacles: (n, m)
-        d_o = (P[:, None, :] - obs[None, :, :]).reshape(-1, 2)
-        dist_o = np.sqrt(np.einsum("ij,ij->i", d_o, d_o))
-        h_o = dist_o - self.rho
-        # pairs
+        n = P.shape[0]
         pairs = self._pairs.get(n)
         if pairs is None:
             pairs = self._pairs[n] = np.triu_indices(n, 1)
-        ii, jj = pairs
-        d_p = P[ii] - P[jj]
-        dist_p = np.sqrt(np.einsum("ij,ij->i", d_p, d_p))
-        h_p = dist_p - self.rho
-        # drop rows implied by the box: single-robot rows have ||a||_1 <= sqrt(2),
-        # pairwise rows ||a||_1 <= 2 sqrt(2)
-        keep_in = np.flatnonzero(h_in < self._h_max)
-        keep_o = np.flatnonzero(h_o < self._h_max)
-        keep_p = np.flatnonzero(h_p < 2.0 * self._h_max)
-        n_in, n_o, n_p = keep_in.size, keep_o.size, keep_p.size
-        R = n_in + n_o + n_p
-        # fill A (R, 2n) through its flat view: entry (r, c) is r * 2n + c
-        A = np.zeros((R, 2 * n))
-        flat = A.reshape(-1)
-        width = 2 * n
-        if n_in:
-            col = 2 * (keep_in // kk) + np.arange(n_in) * width
-            nk = nrm[keep_in % kk]
-            flat[col] = nk[:, 0]
-            flat[col + 1] = nk[:, 1]
-        if n_o:
-            col = 2 * (keep_o // m) + np.arange(n_in, n_in + n_o) * width
-            g_o = d_o[keep_o] / np.maximum(dist_o[keep_o], _MIN_DIST)[:, None]
-            flat[col] = g_o[:, 0]
-            flat[col + 1] = g_o[:, 1]
-        pi, pj = ii[keep_p], jj[keep_p]
-        if n_p:
-            base = np.arange(n_in + n_o, R) * width
-            g_p = d_p[keep_p] / np.maximum(dist_p[keep_p], _MIN_DIST)[:, None]
-            flat[base + 2 * pi] = g_p[:, 0]
-            flat[base + 2 * pi + 1] = g_p[:, 1]
-            flat[base + 2 * pj] = -g_p[:, 0]
-            flat[base + 2 * pj + 1] = -g_p[:, 1]
-        h = np.concatenate([h_in[keep_in], h_o[keep_o], h_p[keep_p]])
-
-        def label(i: int) -> str:
-            if i < n_in:
-                r = int(keep_in[i])
-                return f"robot row {r // kk} edge {r % kk}"
-            if i < n_in + n_o:
-                r = int(keep_o[i - n_in])
-                return f"robot row {r // m} clear of obstacle {r % m}"
-            return f"robot rows {int(pi[i - n_in - n_o])} and {int(pj[i - n_in - n_o])} apart"
-
-        rows = _Rows(A, -rate * h, h, label)
-        clr = [float(dist_o.min())] if m else []
-        if n > 1:
-            clr.append(float(dist_p.min()))
-        margins = (min(clr) if clr else math.inf, float(s_edge.min()), math.inf)
+        keep_in = KeepIn(P, poly, self.safety.boundary_margin)
+        clearance = ObstacleClearance(P, obs, self.rho)
+        apart = PairClearance(P, self.rho, pairs)
+        nv = 2 * n
+        rows = stack_rows(
+            [f.qp_rows(nv, self.rate, self._h_max) for f in (keep_in, clearance, apart)], nv
+        )
+        margins = (min(clearance.clearance, apart.clearance), keep_in.boundary, math.inf)
         return self._run(U.ravel(), rows, margins, t0, shape=(n, 2))
 
     # -- internals ----------------------------------------------------------------------
@@ -823,20 +519,16 @@ class SafetyFilter:
             self._bal_key = key
         return self._bal_val
 
-    def _verify(
-        self, x: FloatArray | None, A: FloatArray, b: FloatArray, lb: FloatArray, ub: FloatArray
-    ) -> float:
-        """Largest violation of the rows and the box (inf for a missing/non-finite x)."""
-        if x is None or x.shape != lb.shape:
-            return math.inf
-        if x.shape[0] == 2:  # two plain floats are cheaper than two reductions
-            x0, x1 = float(x[0]), float(x[1])
-            viol = max(lb[0] - x0, lb[1] - x1, x0 - ub[0], x1 - ub[1])
-        else:
-            viol = max(float((lb - x).max()), float((x - ub).max()))
-        if A.shape[0]:
-            viol = max(viol, float((b - A @ x).max()))
-        return viol if viol == viol else math.inf  # NaN anywhere -> rejected
+    def _cost(self, nv: int, n_slack: int) -> FloatArray:
+        """The cost matrix diag(1, ..., 1, slack_weight) (cached per shape)."""
+        key = (nv, n_slack)
+        P = self._P.get(key)
+        if P is None:
+            P = np.eye(nv)
+            if n_slack:
+                P[nv - n_slack :, nv - n_slack :] *= self.safety.slack_weight
+            self._P[key] = P
+        return P
 
     def _solve_verified(
         self,
@@ -847,30 +539,38 @@ class SafetyFilter:
         ub: FloatArray,
         n_slack: int,
     ) -> tuple[FloatArray | None, float, str, str]:
-        """Solve with the backend, verify, fall back once. Returns x, raw time, who, note."""
+        """Solve ``min 1/2 x'Px + f'x s.t. Ax >= b, lb <= x <= ub`` with the backend,
+        verify the answer against every row and bound, fall back once.
+
+        Returns x (or ``None``), raw backend time, who answered, note.
+        """
         tol = self.safety.verify_tol
-        w = self.safety.slack_weight
+        problem = qp.QPProblem(
+            self._cost(f.shape[0], n_slack), f, -A if A.shape[0] else None,
+            -b if A.shape[0] else None, lb=lb, ub=ub,
+        )  # fmt: skip
+        self._last_qp = problem
         raw = 0.0
         notes = []
         for backend in (self.backend, self._fallback):
             if backend is None:
                 continue
-            x, t, note = backend.solve(f, A, b, lb, ub, n_slack, w)
-            raw += t
-            viol = self._verify(x, A, b, lb, ub)
+            sol = backend.solve(problem)
+            raw += sol.solve_time
+            viol = problem.residual(sol.x)
             if viol <= tol:
-                return x, raw, backend.name, note
-            if x is not None:
+                return sol.x, raw, backend.name, sol.status
+            if sol.x is not None:
                 logger.debug("%s answer fails verification by %.3g", backend.name, viol)
                 notes.append(f"{backend.name}: answer violates constraints by {viol:.3g}")
             else:
-                notes.append(f"{backend.name}: {note}")
+                notes.append(f"{backend.name}: {sol.status}")
         return None, raw, "", "; ".join(notes)
 
     def _run(
         self,
         u_nom: FloatArray,
-        rows: _Rows,
+        rows: Rows,
         margins: tuple[float, float, float],
         t0: float,
         shape: tuple[int, ...],
@@ -903,7 +603,6 @@ class SafetyFilter:
         if box is None:
             box = self._box[nv] = (np.full(nv, -vm), np.full(nv, vm))
         lb, ub = box
-        self._last_qp = (-u_nom, A, b, lb, ub)  # for benchmarks: the QP just solved
         x, raw, who, note = self._solve_verified(-u_nom, A, b, lb, ub, 0)
         status: Status = "ok"
         reason: str | None = None

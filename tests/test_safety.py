@@ -20,6 +20,7 @@ from mrs_convex import (
     SolverError,
 )
 from mrs_convex.geometry import balance_halfplanes, hull_margin
+from mrs_convex.qp import QPSolution
 from mrs_convex.safety import available_backends
 
 DT = 0.01
@@ -246,18 +247,19 @@ class _LyingBackend:
         self.answer = answer
         self.calls = 0
 
-    def solve(self, f, A, b, lb, ub, n_slack, slack_weight):
+    def solve(self, problem):
         self.calls += 1
-        return np.array(self.answer, dtype=float)[: f.shape[0]], 1e-6, "optimal"
+        x = np.array(self.answer, dtype=float)[: problem.n]
+        return QPSolution(problem, x, True, 1e-6, self.name, "optimal")
 
 
 @pytest.mark.parametrize("answer", [[10.0, 0.0], [np.nan, 0.0], [50.0, 0.0]])
 def test_wrong_backend_answer_is_rejected_and_resolved_by_the_fallback(answer):
-    f = make(backend="quadprog")  # fallback "daqp" by default
+    f = make(backend="quadprog")  # fallback "direct:daqp" by default
     f.backend = _LyingBackend(answer)
     r = f.filter_mover([1.9, 1.0], [10.0, 0.0], SQUARE, NONE, None)
     assert f.backend.calls == 1
-    assert r.backend == "daqp" and r.status == "ok"
+    assert r.backend == "direct:daqp" and r.status == "ok"
     np.testing.assert_allclose(r.command, [5.0, 0.0], atol=1e-7)
 
 
@@ -286,7 +288,7 @@ def test_backend_exception_is_wrapped_in_solver_error(monkeypatch):
     monkeypatch.setattr(f.backend, "_daqp", type("D", (), {"solve": staticmethod(boom)}))
     with pytest.raises(SolverError, match="bad data") as info:
         f.filter_mover([1.9, 1.0], [10.0, 0.0], SQUARE, NONE, None)
-    assert info.value.backend == "daqp"
+    assert info.value.backend == "direct:daqp"
     assert isinstance(info.value.__cause__, ValueError)
 
 
@@ -298,7 +300,10 @@ def _random_case(rng):
     return q, u, obs
 
 
-@pytest.mark.parametrize("backend", [b for b in available_backends() if b != "daqp"])
+@pytest.mark.parametrize(
+    "backend",
+    [f"qpsolvers:{s}" for s in available_backends()["qpsolvers"]] + ["cvxpy:CLARABEL"],
+)
 def test_every_backend_agrees_with_daqp(backend):
     rng = np.random.default_rng(3)
     daqp = SafetyFilter(SafetyParams(gamma=GAMMA), IAPFParams(), DT, fast_path=False)
@@ -410,8 +415,8 @@ def test_bad_inputs_raise_named_errors():
         SafetyFilter(SafetyParams(), IAPFParams(), dt=0.0)
     with pytest.raises(InvalidInputError, match="nosuch"):
         SafetyFilter(SafetyParams(backend="nosuch"), IAPFParams(), dt=0.01)
-    with pytest.raises(InvalidInputError, match="cvxpy/NOSUCH"):
-        SafetyFilter(SafetyParams(backend="cvxpy/NOSUCH"), IAPFParams(), dt=0.01)
+    with pytest.raises(InvalidInputError, match=r"cvxpy:NOSUCH.*installed"):
+        SafetyFilter(SafetyParams(backend="cvxpy:NOSUCH"), IAPFParams(), dt=0.01)
     with pytest.raises(InvalidInputError, match="safety"):
         SafetyFilter(IAPFParams(), IAPFParams(), dt=0.01)
 
@@ -438,7 +443,7 @@ def test_result_as_dict_is_json_able():
 def test_bench_rows_are_complete_and_verified():
     from mrs_convex.bench.safety import bench_safety
 
-    rows = bench_safety([4], 2, True, backends=["daqp", "qpsolvers/quadprog"], repeats=1)
+    rows = bench_safety([4], 2, True, backends=["direct:daqp", "qpsolvers:quadprog"], repeats=1)
     assert len(rows) == 3 * 2 * 2  # methods x backends x modes
     for r in rows:
         assert r["feasible_rate"] == 1.0 and r["verified_rate"] == 1.0, r

@@ -1,8 +1,8 @@
 """Safety-filter benchmark: time per filter step against the raw backend solve time.
 
 For every filter form (``mover`` = :meth:`SafetyFilter.filter_mover`, ``transport``,
-``movers`` = n robots at once), every backend :func:`mrs_convex.safety.available_backends`
-lists (DAQP direct, every installed qpsolvers backend, the cvxpy parameter problem) and
+``movers`` = n robots at once), every backend of :func:`default_backends` (DAQP direct,
+every installed qpsolvers backend, the cvxpy parameter problem with CLARABEL) and
 every size n, the same seeded instances are filtered twice:
 
 * ``qp`` -- fast path off: every step builds, solves and verifies the QP;
@@ -34,12 +34,13 @@ from typing import Any
 
 import numpy as np
 
+from .. import qp
 from ..exceptions import MrsConvexError
 from ..geometry import ConvexPolygon, balance_halfplanes
 from ..params import IAPFParams, MotionParams, SafetyParams
-from ..safety import SafetyFilter, SafetyResult, available_backends
+from ..safety import SafetyFilter, SafetyResult
 
-__all__ = ["DEFAULT_SIZES", "bench_safety", "safety_instance"]
+__all__ = ["DEFAULT_SIZES", "bench_safety", "default_backends", "safety_instance"]
 
 log = logging.getLogger(__name__)
 
@@ -142,31 +143,38 @@ def _check(res: SafetyResult, method: str, inst: dict[str, Any], filt: SafetyFil
 
 
 def _short(backend: str) -> str:
-    """Table label of a backend: ``daqp`` (direct), ``qps/<name>``, ``cvxpy[/<SOLVER>]``."""
-    return backend.replace("qpsolvers/", "qps/")
+    """Table label of a backend: ``daqp`` (direct), ``qps/<name>``, ``cvxpy:<SOLVER>``."""
+    return backend.replace("direct:", "").replace("qpsolvers:", "qps/")
 
 
 def _api_solver(backend: str) -> str | None:
     """The qpsolvers name of a backend (``None`` for cvxpy: no plain-API equivalent)."""
-    if backend.startswith("cvxpy"):
-        return None
-    return backend.split("/", 1)[1] if backend.startswith("qpsolvers/") else backend
+    family, solver = qp.resolve_backend(backend)
+    return None if family == "cvxpy" else solver
 
 
-def _time_api(solver: str, qp: tuple[np.ndarray, ...]) -> float:
+def _time_api(solver: str, problem: qp.QPProblem) -> float:
     """Wall time of ``qpsolvers.solve_qp`` on the same QP (prebuilt matrices, dense)."""
     import warnings
 
     import qpsolvers
 
-    f, A, b, lb, ub = qp
-    P = np.eye(f.shape[0])
-    G, h = (-A, -b) if A.shape[0] else (None, None)
+    p = problem.dense()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
-        qpsolvers.solve_qp(P, f, G, h, lb=lb, ub=ub, solver=solver)
+        qpsolvers.solve_qp(p.P, p.q, p.G, p.h, lb=p.lb, ub=p.ub, solver=solver)
         return time.perf_counter() - t0
+
+
+def default_backends() -> list[str]:
+    """``direct:daqp``, every installed qpsolvers backend and ``cvxpy:CLARABEL``."""
+    avail = qp.available_backends()
+    names = [f"direct:{s}" for s in avail.get("direct", [])]
+    names += [f"qpsolvers:{s}" for s in avail.get("qpsolvers", [])]
+    if "CLARABEL" in avail.get("cvxpy", []):
+        names.append("cvxpy:CLARABEL")
+    return names
 
 
 def _stats(values: Sequence[float]) -> dict[str, float] | None:
@@ -205,7 +213,7 @@ def bench_safety(
     methods
         Filter forms: ``"mover"``, ``"transport"``, ``"movers"``.
     backends
-        Backend names (default: :func:`~mrs_convex.safety.available_backends`).
+        Backend names of :mod:`mrs_convex.qp` (default: :func:`default_backends`).
     repeats
         Timed calls per instance (after one warm-up call; default 5, quick 2).
     seed
@@ -219,7 +227,7 @@ def bench_safety(
     sizes = tuple(sizes) if sizes else (QUICK_SIZES if quick else DEFAULT_SIZES)
     n_inst = int(instances) if instances else (5 if quick else 20)
     reps = int(repeats) if repeats else (2 if quick else 5)
-    names = list(backends) if backends else available_backends()
+    names = list(backends) if backends else default_backends()
     dt = MotionParams().dt
     iapf = IAPFParams()
     rows: list[dict[str, Any]] = []

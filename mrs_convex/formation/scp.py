@@ -31,11 +31,13 @@ Starting points need not be feasible: the first subproblem is the projection
 generation for the pairs it left out. Reconfiguration (Eq. 3.2) starts from the
 survivors' positions, whose mean is no longer c_o; this step restores feasibility.
 
-Two subproblem backends with the same mathematics:
+Two subproblem backends with the same mathematics, named as in the package's QP
+registry (:mod:`mrs_convex.qp`, shared with the safety filter):
 
 * ``"qpsolvers:<name>"`` -- numpy matrices through :func:`qpsolvers.solve_qp`
   (``daqp``, ``quadprog``, ``osqp``, ``clarabel``, ``proxqp``, ``piqp``, ``highs``,
-  ``scs``, ``ecos``; whichever are installed). The default is ``qpsolvers:daqp`` up to
+  ``scs``, ``ecos``; whichever are installed), or ``"direct:daqp"`` (the same matrices
+  to DAQP without the wrapper). The default is ``qpsolvers:daqp`` up to
   40 robots and ``qpsolvers:piqp`` above (measured, :func:`default_backend`).
 * ``"cvxpy:<SOLVER>"`` -- a cvxpy Problem built once with Parameters (DPP) and re-solved
   (``CLARABEL`` by default; ``OSQP``, ``SCS``, ``ECOS``, ``PIQP``, ``PROXQP``, ``DAQP``...).
@@ -54,7 +56,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..exceptions import InvalidInputError, SolverError
+from .. import qp
+from ..exceptions import SolverError
 from .problem import FormationProblem, _value_and_gradient, formation_objective
 
 __all__ = [
@@ -84,8 +87,6 @@ _SQRT2 = math.sqrt(2.0)
 #: Box half-width in units of the proximal step ``max|grad| / rho``.
 _BOX_FACTOR = 2.0
 
-# qpsolvers backends that take dense matrices; the others get scipy.sparse CSC.
-_DENSE = {"daqp", "quadprog", "proxqp", "qpoases", "cvxopt", "qpalm", "hpipm", "qpswift"}
 # Tight settings so that the returned steps verify (loose defaults leave 1e-4 violations).
 _QPSOLVERS_OPTS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 40000, "polish": True},
@@ -107,31 +108,15 @@ _CVXPY_OPTS: dict[str, dict[str, Any]] = {
 _BACKOFF = {"osqp": 1e-8, "scs": 1e-8}
 
 
-# -- backend naming ------------------------------------------------------------------------
-@functools.cache
+# -- backend naming (the registry in mrs_convex.qp) ------------------------------------
 def _qpsolvers_backends() -> tuple[str, ...]:
-    try:
-        import qpsolvers
-    except ImportError:  # pragma: no cover - qpsolvers is a dependency
-        return ()
-    return tuple(sorted(qpsolvers.available_solvers))
-
-
-@functools.cache
-def _cvxpy_backends() -> tuple[str, ...]:
-    # Importing cvxpy costs about a second: done only when a cvxpy backend is asked for.
-    try:
-        import cvxpy as cp
-    except ImportError:  # pragma: no cover - cvxpy is a dependency
-        return ()
-    qp_capable = {"CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP", "MOSEK",
-                  "GUROBI", "CPLEX", "XPRESS", "CVXOPT", "QOCO"}  # fmt: skip
-    return tuple(sorted(s for s in cp.installed_solvers() if s in qp_capable))
+    return tuple(qp.available_backends(("qpsolvers",))["qpsolvers"])
 
 
 def available_backends() -> dict[str, list[str]]:
-    """Installed subproblem backends: ``{"qpsolvers": [...], "cvxpy": [...]}``."""
-    return {"qpsolvers": list(_qpsolvers_backends()), "cvxpy": list(_cvxpy_backends())}
+    """Installed subproblem backends, :func:`mrs_convex.qp.available_backends`'s shape:
+    ``{"direct": [...], "qpsolvers": [...], "cvxpy": [...]}``."""
+    return qp.available_backends()
 
 
 def default_backend(n_robots: int) -> str:
@@ -145,10 +130,10 @@ def default_backend(n_robots: int) -> str:
 def resolve_backend(backend: str | None, n_robots: int = 0) -> tuple[str, str]:
     """Parse a backend name into ``(family, solver)``.
 
-    Accepted forms: ``"qpsolvers:daqp"``, ``"cvxpy:CLARABEL"`` (``/`` works as the
-    separator too), ``"cvxpy"`` (its default, CLARABEL), ``"qpsolvers"`` (daqp), or a
-    bare solver name (qpsolvers first, then cvxpy). ``None`` gives
-    :func:`default_backend` (``n_robots``).
+    Accepted forms: those of :func:`mrs_convex.qp.resolve_backend` --
+    ``"qpsolvers:daqp"``, ``"direct:daqp"``, ``"cvxpy:CLARABEL"``, ``"cvxpy"`` (its
+    default, CLARABEL), ``"qpsolvers"`` (daqp), or a bare solver name (qpsolvers first,
+    then cvxpy). ``None`` gives :func:`default_backend` (``n_robots``).
 
     Raises
     ------
@@ -158,41 +143,7 @@ def resolve_backend(backend: str | None, n_robots: int = 0) -> tuple[str, str]:
     """
     if backend is None:
         backend = default_backend(n_robots)
-    if not isinstance(backend, str) or not backend.strip():
-        raise InvalidInputError(f"backend must be a string like 'qpsolvers:daqp', got {backend!r}")
-    avail = {"qpsolvers": _qpsolvers_backends, "cvxpy": _cvxpy_backends}  # lazy lookups
-    text = backend.strip().replace("/", ":")
-    if ":" in text:
-        family, solver = (t.strip() for t in text.split(":", 1))
-        family = family.lower()
-    elif text.lower() in ("cvxpy", "qpsolvers"):
-        family, solver = text.lower(), ("CLARABEL" if text.lower() == "cvxpy" else "daqp")
-    elif text.lower() in avail["qpsolvers"]():
-        family, solver = "qpsolvers", text.lower()
-    elif text.upper() in avail["cvxpy"]():
-        family, solver = "cvxpy", text.upper()
-    else:
-        raise InvalidInputError(
-            f"unknown backend {backend!r}; installed: "
-            + ", ".join(
-                [f"qpsolvers:{s}" for s in avail["qpsolvers"]()]
-                + [f"cvxpy:{s}" for s in avail["cvxpy"]()]
-            )
-        )
-    if family == "qpsolvers":
-        solver = solver.lower()
-    elif family == "cvxpy":
-        solver = solver.upper()
-    else:
-        raise InvalidInputError(
-            f"backend family must be 'qpsolvers' or 'cvxpy', got {family!r} in {backend!r}"
-        )
-    if solver not in avail[family]():
-        raise InvalidInputError(
-            f"backend {backend!r}: solver {solver!r} is not installed for {family}; "
-            f"installed: {list(avail[family]())}"
-        )
-    return family, solver
+    return qp.resolve_backend(backend)
 
 
 # -- the linearised subproblem -----------------------------------------------------------
@@ -305,14 +256,17 @@ class QpsolversSubproblem:
         The formation instance.
     solver
         A qpsolvers solver name (``qpsolvers.available_solvers``).
+    family
+        ``"qpsolvers"`` or ``"direct"`` (a registry family taking numpy matrices).
     """
 
-    family = "qpsolvers"
-
-    def __init__(self, problem: FormationProblem, solver: str) -> None:
+    def __init__(self, problem: FormationProblem, solver: str, family: str = "qpsolvers") -> None:
         self.problem = problem
         self.solver = solver
-        self.name = f"qpsolvers:{solver}"
+        self.family = family
+        self.name = f"{family}:{solver}"
+        opts = _QPSOLVERS_OPTS.get(solver, {}) if family == "qpsolvers" else None
+        self._backend = qp.make_backend(self.name, opts)
         self.times = StepTimes()
         self.backoff = _BACKOFF.get(solver, 1e-10)
         self.last_error: str | None = None
@@ -322,8 +276,6 @@ class QpsolversSubproblem:
         self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
     ) -> FloatArray | None:
         """One subproblem: returns the (n, 2) step, or ``None`` if the backend failed."""
-        import qpsolvers
-
         t0 = time.perf_counter()
         n = self.problem.n
         nv = 2 * n
@@ -348,7 +300,7 @@ class QpsolversSubproblem:
         if delta is not None:
             lb = np.full(nv, -delta)
             ub = np.full(nv, delta)
-        if self.solver in _DENSE:
+        if self._backend.dense:
             g_mat = np.zeros((nrow, nv))
             np.add.at(g_mat, (rows, cols), vals)
             p_mat = np.eye(nv) * rho
@@ -362,26 +314,15 @@ class QpsolversSubproblem:
             g_mat, h_vec = None, None
         t1 = time.perf_counter()
         self.times.build += t1 - t0
+        problem = qp.QPProblem(p_mat, q_vec, g_mat, h_vec, a_mat, lin.centroid_rhs, lb, ub)
+        x = None
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                x = qpsolvers.solve_qp(
-                    p_mat,
-                    q_vec,
-                    g_mat,
-                    h_vec,
-                    a_mat,
-                    lin.centroid_rhs,
-                    lb,
-                    ub,
-                    solver=self.solver,
-                    **_QPSOLVERS_OPTS.get(self.solver, {}),
-                )
-        except Exception as exc:  # backend errors vary by solver; reported via last_error
-            self.last_error = f"{type(exc).__name__}: {exc}"
-            self.last_exception = exc
+            x = self._backend.solve(problem).x
+        except SolverError as exc:  # backend errors vary by solver; reported via last_error
+            cause = exc.__cause__ if exc.__cause__ is not None else exc
+            self.last_error = f"{type(cause).__name__}: {cause}"
+            self.last_exception = cause
             self.times.errors += 1
-            x = None
         finally:
             self.times.solve += time.perf_counter() - t1
             self.times.calls += 1
@@ -525,8 +466,8 @@ def make_subproblem(
 ) -> QpsolversSubproblem | CvxpySubproblem:
     """Build the subproblem backend named by ``backend`` (see :func:`resolve_backend`)."""
     family, solver = resolve_backend(backend, problem.n)
-    if family == "qpsolvers":
-        return QpsolversSubproblem(problem, solver)
+    if family in ("qpsolvers", "direct"):
+        return QpsolversSubproblem(problem, solver, family)
     try:
         return CvxpySubproblem(problem, solver)
     except SolverError:
