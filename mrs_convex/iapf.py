@@ -47,6 +47,35 @@ FloatArray = NDArray[np.float64]
 _MIN_DIST = 1e-6
 
 
+def as_point_fast(value: ArrayLike, name: str) -> FloatArray:
+    """:func:`~mrs_convex.geometry.as_point`, with a fast path (no copy, no conversion) for
+    what the hot loops pass: a finite float64 (2,) array."""
+    if (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.shape == (2,)
+        and math.isfinite(value[0])
+        and math.isfinite(value[1])
+    ):
+        return value
+    return as_point(value, name)
+
+
+def as_points_fast(value: ArrayLike, name: str, *, allow_empty: bool = True) -> FloatArray:
+    """:func:`~mrs_convex.geometry.as_points`, with a fast path for a finite float64
+    (m, 2) array."""
+    if (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.ndim == 2
+        and value.shape[1] == 2
+        and (value.shape[0] > 0 or allow_empty)
+        and np.isfinite(value).all()
+    ):
+        return value
+    return as_points(value, name, allow_empty=allow_empty)
+
+
 def cap_speed(force: ArrayLike, v_max: float) -> FloatArray:
     """Scale ``force`` (a velocity command) down to norm ``v_max`` if it is faster."""
     f = np.asarray(force, dtype=float)
@@ -102,24 +131,50 @@ def obstacle_repulsion(
     q = np.asarray(q, dtype=float)
     goal = np.asarray(goal, dtype=float)
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-    o1 = np.zeros_like(obs)
-    o2 = np.zeros_like(obs)
-    if obs.shape[0] == 0:
-        return o1, o2
-    delta = q - obs
-    rho = np.maximum(np.linalg.norm(delta, axis=1), _MIN_DIST)
+    o1, o2 = _repulsion(q[None, :], (goal - q)[None, :], obs, params)
+    return o1[0], o2[0]
+
+
+def _repulsion(
+    Q: FloatArray, to_goal: FloatArray, obs: FloatArray, params: IAPFParams
+) -> tuple[FloatArray, FloatArray]:
+    """Eq. 3.9 / 4.2 for n robots x m obstacles at once: (n, m, 2) each.
+
+    ``to_goal`` (n, 2) is q_d - q of each robot. Every robot-obstacle pair is evaluated
+    in one pass of array operations and the pairs out of range (rho > rho_o) are zeroed,
+    so there is no Python loop over obstacles or robots. The floating-point operations
+    are those of the one-robot formula in the same order (rho_att by a dot product, its
+    powers by ``float ** float``), so the values are identical to a per-robot loop.
+    """
+    n, m = Q.shape[0], obs.shape[0]
+    if m == 0 or n == 0:
+        z = np.zeros((n, m, 2))
+        return z, z.copy()
+    delta = Q[:, None, :] - obs[None, :, :]
+    sq = delta * delta
+    # = np.linalg.norm(delta, axis=-1): the same two-term sum, without its overhead
+    rho = np.maximum(np.sqrt(sq[..., 0] + sq[..., 1]), _MIN_DIST)
     inside = rho <= params.rho_o
-    if not np.any(inside):
-        return o1, o2
-    rho_att, u_goal, rho_att_n1 = _goal_terms(q, goal, params.n)
-    gap = 1.0 / rho[inside] - 1.0 / params.rho_o
-    rho_att_n = rho_att**params.n
-    o1[inside] = (
-        (params.k_rep_o * gap * rho_att_n / rho[inside] ** 2)[:, None]
-        * delta[inside]
-        / rho[inside][:, None]
-    )
-    o2[inside] = (0.5 * params.n * params.k_rep_o * gap**2 * rho_att_n1)[:, None] * u_goal
+    if not inside.any():
+        z = np.zeros((n, m, 2))
+        return z, z.copy()
+    # rho_att, unit(q_d - q), rho_att^n and rho_att^(n-1) per robot (_goal_terms)
+    rho_att = np.sqrt(np.vecdot(to_goal, to_goal))  # = np.linalg.norm of each row
+    ra = rho_att.tolist()
+    pw = params.n
+    rho_att_n = np.array([r**pw for r in ra])
+    if min(ra) > _MIN_DIST:
+        u_goal = to_goal / rho_att[:, None]
+        rho_att_n1 = np.array([r ** (pw - 1.0) for r in ra])
+    else:  # a robot at its target: no direction, Eq. 3.9's second term vanishes
+        far = rho_att > _MIN_DIST
+        u_goal = np.where(far[:, None], to_goal / np.where(far, rho_att, 1.0)[:, None], 0.0)
+        rho_att_n1 = np.array([r ** (pw - 1.0) if r > _MIN_DIST else 0.0 for r in ra])
+    # out of range (rho > rho_o): gap := 0 zeroes both components of the pair
+    gap = np.where(inside, 1.0 / rho - 1.0 / params.rho_o, 0.0)
+    o1 = (params.k_rep_o * gap * rho_att_n[:, None] / rho**2)[..., None] * delta / rho[..., None]
+    c2 = 0.5 * params.n * params.k_rep_o * gap**2 * rho_att_n1[:, None]
+    o2 = c2[..., None] * u_goal[:, None, :]
     return o1, o2
 
 
@@ -160,7 +215,8 @@ def edge_repulsion(
     """
     q = np.asarray(q, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    rho = float(polygon.boundary_distance(q))
+    # = polygon.boundary_distance(q) (same arithmetic, without re-validating q)
+    rho = float((q[None, :] @ polygon.inward_normals.T - polygon.offsets).min())
     if rho > params.rho_e:
         return np.zeros(2), np.zeros(2)
     rho = max(rho, _MIN_DIST)  # on or beyond the boundary: the strongest push
@@ -244,9 +300,9 @@ def robot_forces(
     centroid
         c_o; defaults to ``polygon.centroid``.
     """
-    q = as_point(q, "robot position")
-    goal = as_point(goal, "target")
-    obs = as_points(obstacles, "obstacles")
+    q = as_point_fast(q, "robot position")
+    goal = as_point_fast(goal, "target")
+    obs = as_points_fast(obstacles, "obstacles")
     att = attractive_force(q, goal, params.k_att)
     o1, o2 = obstacle_repulsion(q, goal, obs, params)
     e1, e2 = edge_repulsion(q, goal, polygon, params, centroid)
@@ -312,17 +368,14 @@ def transport_forces(
     params
         Table 4.1 by default (:meth:`IAPFParams.transport`).
     """
-    c = as_point(centroid, "centroid")
-    c_d = as_point(goal, "goal")
-    q = as_points(robots, "robots")
-    obs = as_points(obstacles, "obstacles")
+    c = as_point_fast(centroid, "centroid")
+    c_d = as_point_fast(goal, "goal")
+    q = as_points_fast(robots, "robots")
+    obs = as_points_fast(obstacles, "obstacles")
     shift = c_d - c
     att = attractive_force(c, c_d, params.k_att)
-    n, m = q.shape[0], obs.shape[0]
-    o1 = np.zeros((n, m, 2))
-    o2 = np.zeros((n, m, 2))
-    for i in range(n):
-        o1[i], o2[i] = obstacle_repulsion(q[i], q[i] + shift, obs, params)
+    # each robot's target is q_i + shift (computed as such: (q_i + shift) - q_i)
+    o1, o2 = _repulsion(q, (q + shift) - q, obs, params)
     rep = o1.sum(axis=1) + o2.sum(axis=1)
     total = att + rep.sum(axis=0)
     return TransportForces(att, o1, o2, rep, total, cap_speed(total, params.v_max))

@@ -120,7 +120,8 @@ from .barriers import (
     stack_rows,
 )
 from .exceptions import InvalidInputError
-from .geometry import ConvexPolygon, as_point, as_points, balance_halfplanes
+from .geometry import ConvexPolygon, balance_halfplanes
+from .iapf import as_point_fast, as_points_fast
 from .params import IAPFParams, SafetyParams
 
 __all__ = ["SafetyFilter", "SafetyResult", "available_backends"]
@@ -226,31 +227,8 @@ class SafetyResult:
 # --------------------------------------------------------------------------------------
 # the filter
 # --------------------------------------------------------------------------------------
-def _point(value: ArrayLike, name: str) -> FloatArray:
-    """``geometry.as_point`` with a fast path for a finite float64 (2,) array."""
-    if (
-        type(value) is np.ndarray
-        and value.dtype == np.float64
-        and value.shape == (2,)
-        and math.isfinite(value[0])
-        and math.isfinite(value[1])
-    ):
-        return value
-    return as_point(value, name)
-
-
-def _points(value: ArrayLike, name: str, *, allow_empty: bool = True) -> FloatArray:
-    """``geometry.as_points`` with a fast path for a finite float64 (m, 2) array."""
-    if (
-        type(value) is np.ndarray
-        and value.dtype == np.float64
-        and value.ndim == 2
-        and value.shape[1] == 2
-        and (value.shape[0] > 0 or allow_empty)
-        and np.isfinite(value).all()
-    ):
-        return value
-    return as_points(value, name, allow_empty=allow_empty)
+_point = as_point_fast
+_points = as_points_fast
 
 
 def _inf_norm(x: FloatArray) -> float:

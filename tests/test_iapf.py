@@ -254,3 +254,32 @@ def test_relaxation_when_no_thesis_candidate_then_failure_reason():
     assert ch.target is None and "no obstacle within rho_o" in ch.reason
     d = ch.to_dict(["A"])
     assert d["target"] is None and d["involved"] == []
+
+
+def test_transport_forces_on_arrays_equal_the_per_robot_formula():
+    """The robots x obstacles evaluation equals Eq. 4.2 robot by robot (one robot's
+    obstacle_repulsion with target q_i + c_d - c_o), to the last bit."""
+    from mrs_convex.iapf import obstacle_repulsion, transport_forces
+
+    rng = np.random.default_rng(11)
+    par = IAPFParams.transport()
+    for _ in range(50):
+        n, m = int(rng.integers(1, 10)), int(rng.integers(0, 8))
+        q = rng.uniform(-2, 2, (n, 2))
+        obs = q[rng.integers(0, n, m)] + rng.normal(size=(m, 2)) * 0.6
+        c = q.mean(axis=0)
+        goal = c + rng.normal(size=2) * rng.choice([1e-8, 1.0, 4.0])
+        f = transport_forces(c, goal, q, obs, par)
+        for i in range(n):
+            o1, o2 = obstacle_repulsion(q[i], q[i] + (goal - c), obs, par)
+            np.testing.assert_array_equal(f.rep_o1[i], o1)
+            np.testing.assert_array_equal(f.rep_o2[i], o2)
+            if m:
+                inside = np.linalg.norm(q[i] - obs, axis=1) <= par.rho_o
+                assert np.all(o1[~inside] == 0) and np.all(o2[~inside] == 0)
+        np.testing.assert_allclose(
+            f.total,
+            par.k_att * (goal - c) + f.rep_o1.sum((0, 1)) + f.rep_o2.sum((0, 1)),
+            rtol=1e-12,
+            atol=1e-12,
+        )

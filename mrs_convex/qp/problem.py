@@ -86,10 +86,19 @@ class QPProblem:
         if x is None or x.shape != self.q.shape:
             return math.inf
         terms = []
-        if self.lb is not None:
-            terms.append(float((self.lb - x).max()))
-        if self.ub is not None:
-            terms.append(float((x - self.ub).max()))
+        if x.shape[0] == 2:  # plain floats are cheaper than two reductions
+            x0, x1 = x.tolist()
+            if self.lb is not None:
+                lo = self.lb.tolist()
+                terms += [lo[0] - x0, lo[1] - x1]
+            if self.ub is not None:
+                hi = self.ub.tolist()
+                terms += [x0 - hi[0], x1 - hi[1]]
+        else:
+            if self.lb is not None:
+                terms.append(float((self.lb - x).max()))
+            if self.ub is not None:
+                terms.append(float((x - self.ub).max()))
         if self.G is not None and self.G.shape[0]:
             terms.append(float((self.G @ x - self.h).max()))
         if self.A is not None and self.A.shape[0]:
