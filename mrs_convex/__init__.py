@@ -45,6 +45,7 @@ _EXPORTS: dict[str, str] = {
     "IAPFParams": "params",
     "MotionParams": "params",
     "SafetyParams": "params",
+    "DynamicsParams": "params",
     "Event": "events",
     "solve_formation": "formation",
     "FormationResult": "formation",
@@ -98,7 +99,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .formation import FormationResult, solve_formation
     from .geometry import ConvexPolygon, Obstacle
     from .iapf import choose_temporary_target, robot_forces, transport_forces
-    from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+    from .params import DynamicsParams, FormationParams, IAPFParams, MotionParams, SafetyParams
     from .reposition import ReconfigurationResult, RobotMove, reconfigure
     from .safety import SafetyFilter, SafetyResult
     from .transport import TransportResult, mrs_temporary_target, transport

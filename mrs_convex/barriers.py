@@ -22,13 +22,21 @@ solve: with :math:`\|J_r\|_1 \le \sqrt2` (one robot, unit normal) a row holds fo
 box point when :math:`h \ge \sqrt2\, v_{max} \Delta t / \gamma` (``h_max``); pair rows
 (two unit blocks) need twice that (``box_factor = 2``).
 
+With bounded acceleration (:class:`~mrs_convex.params.DynamicsParams`) the decision
+vector is the next velocity and three more families join: :class:`AccelerationPolygon`
+(friction, drive), :class:`ZmpLimit` (tipping) and :class:`BrakingBarrier`, which turns
+any of the barriers above into its braking-aware form (derivation in its docstring).
+
 Where a new barrier goes: a subclass here with ``compute_barrier``, ``compute_jacobian``
-and ``label``; the filter method that needs it adds it to its list.
+and ``label`` (or a :class:`RowFamily` with ``qp_rows`` for a limit that is not a
+barrier); the filter method that needs it adds it to its list.
 """
 
 from __future__ import annotations
 
 import abc
+import bisect
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -39,13 +47,17 @@ from numpy.typing import NDArray
 from .geometry import ConvexPolygon
 
 __all__ = [
+    "AccelerationPolygon",
     "BalanceCone",
     "Barrier",
+    "BrakingBarrier",
     "KeepIn",
     "ObstacleClearance",
     "PairClearance",
     "RowFamily",
     "Rows",
+    "ZmpLimit",
+    "polygon_directions",
     "stack_rows",
 ]
 
@@ -378,7 +390,9 @@ def stack_rows(blocks: Sequence[Rows], nv: int) -> Rows:
         if one.tight is not None and not one.tight.any():
             one.tight = None
         return one
-    starts = np.cumsum([0] + [r.count for r in blocks])
+    starts = [0]
+    for r in blocks:
+        starts.append(starts[-1] + r.count)
     tight = None
     if any(r.tight is not None for r in blocks):
         tight = np.concatenate(
@@ -388,8 +402,8 @@ def stack_rows(blocks: Sequence[Rows], nv: int) -> Rows:
             tight = None
 
     def label(i: int) -> str:
-        k = int(np.searchsorted(starts, i, side="right")) - 1
-        return blocks[k].label(i - int(starts[k]))
+        k = bisect.bisect_right(starts, i) - 1
+        return blocks[k].label(i - starts[k])
 
     return Rows(
         np.concatenate([r.A for r in blocks]),
@@ -398,3 +412,237 @@ def stack_rows(blocks: Sequence[Rows], nv: int) -> Rows:
         label,
         tight,
     )
+
+
+# --------------------------------------------------------------------------------------
+# dynamic rows (issue 12): all linear in the next velocity u_k, a = (u_k - u_{k-1}) / dt
+# --------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=16)
+def polygon_directions(sides: int) -> FloatArray:
+    """(sides, 2) unit facet normals ``c_j = (cos 2 pi j / N, sin 2 pi j / N)`` (read-only)."""
+    ang = 2.0 * np.pi * np.arange(sides) / sides
+    dirs = np.column_stack([np.cos(ang), np.sin(ang)])
+    dirs.setflags(write=False)
+    return dirs
+
+
+@functools.lru_cache(maxsize=64)
+def _polygon_matrix(n: int, nv: int, sides: int) -> FloatArray:
+    """Rows ``-c_j`` of every robot's facets in its columns (read-only, cached)."""
+    coef = np.tile(-polygon_directions(sides), (n, 1))
+    A = _place(n * sides, nv, np.repeat(np.arange(n), sides), coef, nv == 2)
+    A.setflags(write=False)
+    return A
+
+
+class AccelerationPolygon(RowFamily):
+    r"""``\|a_i\| \le R`` as the regular N-gon inscribed in the disc, for every robot.
+
+    The polygon with vertices on the circle of radius :math:`R` has facets
+    :math:`c_j^\top a \le R\cos(\pi/N)` (:func:`polygon_directions`); with
+    :math:`a_i = (u_i - v_i)/\Delta t` each facet is the row
+
+    .. math:: -c_j^\top u_i \ge -c_j^\top v_i - \Delta t\, R \cos(\pi / N).
+
+    Every point of the polygon has :math:`\|a\| \le R`, and every direction keeps at
+    least :math:`R \cos(\pi/N)` (the inradius): braking at that rate is always allowed.
+
+    Parameters
+    ----------
+    v_prev
+        (n, 2) previous velocities (n = 1 for one mover or the common transport velocity).
+    limit
+        R, m/s^2.
+    sides
+        N.
+    dt
+        Time step, s.
+    name
+        ``"friction"`` (the object on the robots, Coulomb: ``R = eta mu g``) or
+        ``"drive"``.
+    """
+
+    kind = "acceleration"
+
+    def __init__(self, v_prev: FloatArray, limit: float, sides: int, dt: float, name: str) -> None:
+        self.v_prev = v_prev
+        self.limit = float(limit)
+        self.sides = int(sides)
+        self.dt = float(dt)
+        self.name = name
+        self.inradius = self.limit * float(np.cos(np.pi / self.sides))
+        self.dirs = polygon_directions(self.sides)
+
+    def qp_rows(self, nv: int, rate: float, h_max: float) -> Rows:
+        n, N = self.v_prev.shape[0], self.sides
+        rows = n * N
+        A = _polygon_matrix(n, nv, N)
+        slack = self.dt * self.inradius
+        b = -(self.v_prev @ self.dirs.T).ravel() - slack
+        h = np.full(rows, slack)  # margin of each facet at u = v_prev, m/s
+
+        def label(i: int) -> str:
+            who = f"robot row {i // N} " if n > 1 else ""
+            return f"{who}{self.name} limit facet {i % N}"
+
+        return Rows(A, b, h, label)
+
+
+class ZmpLimit(RowFamily):
+    r"""No tipping: the zero-moment point stays inside the support hull (transport).
+
+    Under a horizontal acceleration :math:`a` the object's effective support point is
+    the ZMP :math:`z = c_o - (h/g)\, a` (PHYSICS.md: MuJoCo's tipping thresholds agree
+    within +0 to +1.5 %). For each edge e of the support hull with inward unit normal
+    :math:`n_e`, offset :math:`e_e` and depth :math:`d_e = n_e^\top c_o - e_e` of the
+    centroid, :math:`n_e^\top z - e_e \ge \delta` reads
+    :math:`n_e^\top a \le (g/h)(d_e - \delta)`, i.e. the row
+
+    .. math:: -n_e^\top u \ge -n_e^\top v - \Delta t\, \tfrac{g}{h} (d_e - \delta).
+
+    Parameters
+    ----------
+    v_prev
+        (2,) previous common velocity, m/s.
+    normals, depth
+        (k, 2) inward unit normals of the hull edges and (k,) depths ``d_e`` of c_o, m.
+    com_height, gravity, margin, dt
+        h (m), g (m/s^2), delta (m), dt (s).
+    """
+
+    kind = "zmp"
+
+    def __init__(
+        self,
+        v_prev: FloatArray,
+        normals: FloatArray,
+        depth: FloatArray,
+        com_height: float,
+        gravity: float,
+        margin: float,
+        dt: float,
+    ) -> None:
+        self.v_prev = v_prev
+        self.normals = normals
+        self.depth = depth
+        self.ratio = gravity / com_height  # g / h, 1/s^2
+        self.margin = margin
+        self.dt = dt
+        #: Largest deceleration allowed in every direction, ``(g/h) min_e (d_e - delta)``.
+        self.braking_limit = self.ratio * (float(depth.min()) - margin)
+
+    def zmp_margin(self, accel: FloatArray) -> float:
+        """``min_e d_e - (h/g) n_e^T a``: the ZMP's depth in the hull under ``accel``, m."""
+        return float(np.min(self.depth - (self.normals @ accel) / self.ratio))
+
+    def qp_rows(self, nv: int, rate: float, h_max: float) -> Rows:
+        lim = self.ratio * (self.depth - self.margin)
+        return Rows(
+            -self.normals,
+            -(self.normals @ self.v_prev) - self.dt * lim,
+            self.depth - self.margin,
+            lambda i: f"tipping (ZMP) at support-hull edge {i}",
+        )
+
+
+class BrakingBarrier(RowFamily):
+    r"""A barrier made braking-aware: accept ``u`` only if braking from the next state
+    keeps it non-negative (second-order, for bounded acceleration).
+
+    **Policy.** From the next state :math:`(q^+ = q + \Delta t\, u,\ u)` every robot
+    brakes along :math:`-\hat u_i` at a constant :math:`a_b` (an acceleration every
+    acceleration row allows in every direction: the inradius of the polygons and the ZMP
+    braking limit): velocities :math:`u_i(1 - k a_b \Delta t / \|u_i\|)^+`, k = 1, 2, ...
+
+    **Stopping distance (discrete).** With :math:`s = \|u_i\|`, :math:`\delta = a_b
+    \Delta t`, the robot travels :math:`\Delta t \sum_{k \ge 1} (s - k\delta)^+ \le
+    \int_0^{s/\delta} (s - x\delta)\,\Delta t\, dx = s^2 / (2 a_b) =: D(u_i)` (a
+    decreasing function's right Riemann sum is below its integral), on the segment
+    :math:`[q_i^+,\ q_i^+ + D\,\hat u_i]`.
+
+    **Barrier along the path.** For a barrier h linear or convex in the positions,
+    :math:`h(p) \ge h(q) + J (p - q)` for every p (the tangent plane at the *current*
+    state is a global lower bound). On the braking path :math:`p_i - q_i = \Delta t\, u_i
+    + \lambda_i \hat u_i`, :math:`0 \le \lambda_i \le D(u_i)`, so with :math:`w_i =
+    \|J_i\|` (the norm of robot i's block of the row)
+
+    .. math:: h(p) \ge h(q) + \Delta t\, J u - \textstyle\sum_i w_i D(u_i).
+
+    **Linear in u.** :math:`D` is convex; around the previous velocity :math:`v_i`,
+    :math:`\|u_i\|^2 = \|v_i\|^2 + 2 v_i^\top (u_i - v_i) + \|u_i - v_i\|^2` and the
+    acceleration rows bound :math:`\|u_i - v_i\| \le r = \Delta t\, R` (the polygons are
+    inscribed in the disc of radius R), so :math:`D(u_i) \le L_i(u_i) = (2 v_i^\top u_i -
+    \|v_i\|^2 + r^2) / (2 a_b)`, exactly linear. The row (divided by dt, so in m/s) is
+
+    .. math::
+
+        J u - \sum_i \frac{w_i}{a_b \Delta t}\, v_i^\top u_i \ \ge\ -\frac{h(q)}{\Delta t}
+        + \sum_i w_i \frac{r^2 - \|v_i\|^2}{2 a_b \Delta t},
+
+    and any u satisfying it (and the acceleration rows) leaves a braking trajectory on
+    which h stays non-negative; in particular :math:`h(q^+) \ge 0`.
+
+    **Recursive feasibility.** If the last accepted command satisfied the row, braking
+    (:math:`u' = u (1 - \delta/s)`) satisfies the next one: :math:`h(q^+) + \Delta t\,
+    J' u' - L(u') \ge D(u) - D(u') - \Delta t\, s' - \epsilon = a_b \Delta t^2/2 -
+    \epsilon` with :math:`\epsilon = (r^2 - \delta^2)/(2 a_b)`, non-negative when
+    :math:`a_b \ge R/\sqrt2` (true for N >= 4 facets unless the ZMP limit is the
+    smaller one). When no command satisfies every row, the filter brakes along this
+    certified path (status ``"brake"``).
+
+    Parameters
+    ----------
+    base
+        The barrier (keep-in, clearance, pair clearance, balance) in its usual form.
+    v_prev
+        (n, 2) previous velocities of the robots of the decision vector (n = 1 for one
+        mover or the common transport velocity).
+    a_brake
+        a_b, m/s^2.
+    r
+        Largest velocity change one step allows, ``dt * R``, m/s.
+    dt
+        Time step, s.
+    v_cap
+        Upper bound on any robot's speed after the step, m/s (pruning).
+    """
+
+    kind = "braking"
+
+    def __init__(
+        self,
+        base: Barrier,
+        v_prev: FloatArray,
+        a_brake: float,
+        r: float,
+        dt: float,
+        v_cap: float,
+    ) -> None:
+        self.base = base
+        self.v_prev = v_prev
+        self.a_brake = float(a_brake)
+        self.r = float(r)
+        self.dt = float(dt)
+        speed = np.sqrt(np.einsum("ij,ij->i", v_prev, v_prev))
+        s = min(float(speed.max()) + self.r, v_cap)
+        #: a row whose h exceeds this holds for every allowed u (per unit weight), m
+        self.h_cap = (self.dt * s + s * s / (2.0 * self.a_brake)) * (1.0 + 1e-12)
+        self._const = (self.r * self.r - speed * speed) / (2.0 * self.a_brake * self.dt)
+
+    def qp_rows(self, nv: int, rate: float, h_max: float) -> Rows:
+        base = self.base
+        h = base.compute_barrier()
+        keep = np.flatnonzero(h < base.box_factor * self.h_cap)
+        if not keep.size:
+            return Rows(_EMPTY.reshape(0, nv), _EMPTY, _EMPTY)
+        hk = h[keep]
+        J = base.compute_jacobian(keep, nv)
+        n = self.v_prev.shape[0]
+        Jb = J.reshape(keep.size, n, 2)
+        w = np.sqrt(np.einsum("rik,rik->ri", Jb, Jb))  # (k, n) block norms
+        A = (Jb - (w[:, :, None] / (self.a_brake * self.dt)) * self.v_prev[None]).reshape(
+            keep.size, nv
+        )
+        b = -hk / self.dt + w @ self._const
+        tight = base.slack(keep, 1.0 / self.dt)
+        return Rows(A, b, hk, lambda i: f"braking {base.label(int(keep[i]))}", tight)

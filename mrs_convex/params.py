@@ -9,6 +9,8 @@ The defaults are the thesis values:
   thresholds of the local-minimum, reaching-temporary-target and reaching-final-target
   conditions (Sec. 3.6), and time limits.
 * :class:`SafetyParams` -- the QP safety layer (beyond the thesis).
+* :class:`DynamicsParams` -- friction, tipping and drive limits of the motion (beyond the
+  thesis).
 
 All lengths are in metres, speeds in m/s, times in seconds. Every field is validated on
 construction; a bad value raises :class:`~mrs_convex.exceptions.InvalidInputError`
@@ -26,6 +28,7 @@ from .exceptions import InvalidInputError
 
 __all__ = [
     "DEFAULT_MAX_STEPS",
+    "DynamicsParams",
     "FormationParams",
     "IAPFParams",
     "MotionParams",
@@ -335,3 +338,75 @@ class SafetyParams(_Params):
                 f"SafetyParams.fallback must be a backend name or None, got {self.fallback!r}"
             )
         _check_positive(self, "verify_tol", "slack_weight")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DynamicsParams(_Params):
+    """Physical limits of the motion (beyond the thesis, Sec. 6.2's future work).
+
+    Used by the safety filter's dynamic rows (``SafetyFilter.filter_*(..., v_prev=...,
+    dynamics=...)``): every command is a next velocity ``u_k`` whose acceleration
+    ``a = (u_k - u_{k-1}) / dt`` neither slides the object (friction), tips it (zero-moment
+    point) nor exceeds the drives, and from which braking at the limit keeps every
+    barrier non-negative. The object's mass cancels from the friction and tipping
+    conditions (both are ratios of forces); it is recorded for logs and for replays in a
+    physics engine (``../shared/PHYSICS.md``, measured with MuJoCo 4.0.1).
+
+    Attributes
+    ----------
+    enabled
+        Dynamic rows on (the filter then needs the previous velocity) or off (the
+        thesis's kinematic model: any velocity at once).
+    object_mass
+        Mass of the carried object, kg (default 20 kg, the PHYSICS.md replays).
+    com_height
+        Height h of the object's centre of mass above the robot tops, m (default 0.15 m).
+    mu
+        Friction coefficient between robot tops and object (default 0.5).
+    eta
+        Safety factor on friction: ``|a| <= eta * mu * g``. Default 0.75: with 2 ms
+        velocity steps MuJoCo replays keep slip below 1 cm only for
+        ``|a| <= 3.8-3.9 m/s^2 ~ 0.78 mu g`` (PHYSICS.md), while smooth accelerations
+        hold up to ``mu g``; 0.75 leaves room for the step discretisation.
+    drive_accel
+        Largest acceleration a robot's drive gives, m/s^2 (default 3.0; the replays at
+        ``|a| <= 2.5-4 m/s^2`` held the object with 5-8 mm of slip).
+    zmp_margin
+        Distance delta the zero-moment point ``c_o - (h/g) a`` keeps inside the support
+        hull, m (default 0.02 m, like ``SafetyParams.balance_margin``).
+    polygon_sides
+        Facets of the polygons inscribed in the acceleration discs (friction, drive);
+        at least 4 (braking-aware barriers need ``cos(pi / sides) >= 1/sqrt(2)``, see
+        :mod:`mrs_convex.barriers`), at most 64. Default 16 (facet at 0.981 of the
+        radius).
+    gravity
+        g, m/s^2.
+    """
+
+    enabled: bool = True
+    object_mass: float = 20.0
+    com_height: float = 0.15
+    mu: float = 0.5
+    eta: float = 0.75
+    drive_accel: float = 3.0
+    zmp_margin: float = 0.02
+    polygon_sides: int = 16
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise InvalidInputError(f"DynamicsParams.enabled must be a bool, got {self.enabled!r}")
+        _check_positive(self, "object_mass", "com_height", "mu", "eta", "drive_accel", "gravity")
+        _check_positive(self, "zmp_margin", allow_zero=True)
+        if self.eta > 1:
+            raise InvalidInputError(f"DynamicsParams.eta must be in (0, 1], got {self.eta!r}")
+        sides = self.polygon_sides
+        if isinstance(sides, bool) or not isinstance(sides, int) or not 4 <= sides <= 64:
+            raise InvalidInputError(
+                f"DynamicsParams.polygon_sides must be an integer from 4 to 64, got {sides!r}"
+            )
+
+    @property
+    def friction_accel(self) -> float:
+        """``eta * mu * g``: the largest acceleration the filter lets the object feel, m/s^2."""
+        return self.eta * self.mu * self.gravity

@@ -112,24 +112,28 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import qp
 from .barriers import (
+    AccelerationPolygon,
     BalanceCone,
+    Barrier,
+    BrakingBarrier,
     KeepIn,
     ObstacleClearance,
     PairClearance,
     Rows,
+    ZmpLimit,
     stack_rows,
 )
 from .exceptions import InvalidInputError
-from .geometry import ConvexPolygon, balance_halfplanes
+from .geometry import ConvexPolygon, balance_halfplanes, convex_hull
 from .iapf import as_point_fast, as_points_fast
-from .params import IAPFParams, SafetyParams
+from .params import DynamicsParams, IAPFParams, SafetyParams
 
 __all__ = ["SafetyFilter", "SafetyResult", "available_backends"]
 
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
-Status = Literal["ok", "relaxed", "hold"]
+Status = Literal["ok", "relaxed", "hold", "brake"]
 
 
 def available_backends() -> dict[str, list[str]]:
@@ -160,7 +164,9 @@ class SafetyResult:
         Wall time of the whole filter step (building, solving, verifying), s.
     status
         ``"ok"`` (strict QP, or the fast path), ``"relaxed"`` (the balance margin was
-        partly given up) or ``"hold"`` (no verified command: hold still).
+        partly given up), ``"hold"`` (no verified command: hold still) or, with dynamic
+        rows, ``"brake"`` (no verified command: brake at the limit along the certified
+        path).
     reason
         Why the command was relaxed or held (``None`` when ``"ok"``).
     clearance
@@ -183,6 +189,12 @@ class SafetyResult:
         Barrier rows passed to the solver (after dropping rows the box implies).
     relaxation
         Fraction sigma of the balance-margin tightening given up (0 unless relaxed).
+    accel
+        With dynamic rows: the largest acceleration ``|u_i - v_i| / dt`` the command asks
+        of a robot, m/s^2 (0 without).
+    zmp
+        With ZMP rows: the depth of the zero-moment point ``c_o - (h/g) a`` inside the
+        support hull under the command's acceleration, m (``inf`` without).
     """
 
     command: FloatArray
@@ -199,6 +211,8 @@ class SafetyResult:
     backend: str = ""
     n_rows: int = 0
     relaxation: float = 0.0
+    accel: float = 0.0
+    zmp: float = math.inf
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-able form (infinite margins become ``None``)."""
@@ -221,6 +235,8 @@ class SafetyResult:
             "backend": self.backend,
             "n_rows": self.n_rows,
             "relaxation": float(self.relaxation),
+            "accel": float(self.accel),
+            "zmp": fin(self.zmp),
         }
 
 
@@ -236,6 +252,17 @@ def _inf_norm(x: FloatArray) -> float:
     if x.shape[0] == 2:
         return max(abs(float(x[0])), abs(float(x[1])))
     return float(np.abs(x).max())
+
+
+@dataclass
+class _Dynamics:
+    """What the brake policy and the result need from the dynamic rows of one step."""
+
+    v: FloatArray  # (nv,) previous velocities, stacked like the decision vector
+    a_brake: float  # a_b, m/s^2
+    n_limit: int  # the first n_limit rows are acceleration limits (friction, drive, ZMP)
+    zmp: ZmpLimit | None = None
+    lazy: NDArray[np.bool_] | None = None  # polygon facets left out of the first solve
 
 
 class SafetyFilter:
@@ -314,6 +341,8 @@ class SafetyFilter:
         self._box: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._pairs: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
         self._last_qp: qp.QPProblem | None = None  # for benchmarks: the QP just solved
+        self._zmp_key: bytes | None = None
+        self._zmp_val: tuple[FloatArray, FloatArray] | None = None
 
     def __repr__(self) -> str:
         return (
@@ -329,6 +358,9 @@ class SafetyFilter:
         polygon: ConvexPolygon,
         obstacles: ArrayLike,
         supports: ArrayLike | None = None,
+        *,
+        v_prev: ArrayLike | None = None,
+        dynamics: DynamicsParams | None = None,
     ) -> SafetyResult:
         r"""Filter the command of one repositioning robot (Sec. 3.3-3.6).
 
@@ -352,6 +384,15 @@ class SafetyFilter:
         supports
             (s, 2) the other robots holding the object (failed ones included), or
             ``None`` for no balance rows. Supports are cleared like obstacles too.
+        v_prev
+            The mover's previous velocity (2,), m/s; needed with ``dynamics``.
+        dynamics
+            With enabled :class:`~mrs_convex.params.DynamicsParams` the command is the
+            next velocity: the drive limit (a polygon of radius ``drive_accel``) and the
+            braking-aware forms of keep-in, clearance and balance replace the
+            first-order rows (:class:`~mrs_convex.barriers.BrakingBarrier`). The mover
+            carries load but no horizontal force (it slides under the object), so no
+            friction or ZMP rows. ``None`` (default): the kinematic rows above.
 
         Returns
         -------
@@ -374,12 +415,29 @@ class SafetyFilter:
             cone = BalanceCone(qv, *bal)
             bal_margin = cone.margin
             families.append(cone)
-        rows = stack_rows([f.qp_rows(2, self.rate, self._h_max) for f in families], 2)
         margins = (clearance.clearance, keep_in.boundary, bal_margin)
+        dyn = self._dynamics(dynamics)
+        if dyn is not None:
+            v = self._velocities(v_prev, (2,), "v_prev")
+            drive = AccelerationPolygon(
+                v[None, :], dyn.drive_accel, dyn.polygon_sides, self.dt, "drive"
+            )
+            limits: list[Any] = [drive]
+            return self._run_dynamic(
+                un, v, limits, families, drive.limit, drive.inradius, None, margins, t0, (2,)
+            )
+        rows = stack_rows([f.qp_rows(2, self.rate, self._h_max) for f in families], 2)
         return self._run(un, rows, margins, t0, shape=(2,))
 
     def filter_transport(
-        self, robots: ArrayLike, v_nom: ArrayLike, obstacles: ArrayLike
+        self,
+        robots: ArrayLike,
+        v_nom: ArrayLike,
+        obstacles: ArrayLike,
+        *,
+        v_prev: ArrayLike | None = None,
+        dynamics: DynamicsParams | None = None,
+        centroid: ArrayLike | None = None,
     ) -> SafetyResult:
         r"""Filter the common velocity of the MRS carrying the object (Eq. 4.3).
 
@@ -396,6 +454,17 @@ class SafetyFilter:
             The IAPF velocity of the MRS (2,), m/s.
         obstacles
             (m, 2) environment obstacles and failed robots, m.
+        v_prev
+            The previous common velocity (2,), m/s; needed with ``dynamics``.
+        dynamics
+            With enabled :class:`~mrs_convex.params.DynamicsParams`: no slip (the
+            friction polygon ``|a| <= eta mu g``), the drive limit (the smaller of the
+            two polygons is kept: same facets, so it implies the other), no tipping
+            (:class:`~mrs_convex.barriers.ZmpLimit`, when ``centroid`` is given) and the
+            braking-aware clearance rows, all linear in the next velocity.
+        centroid
+            The object's centroid c_o (2,), m: the ZMP rows use the hull of ``robots``
+            as the support polygon (fewer than three non-collinear robots: no ZMP rows).
 
         Returns
         -------
@@ -407,12 +476,37 @@ class SafetyFilter:
         vn = _point(v_nom, "v_nom")
         obs = _points(obstacles, "obstacles")
         clearance = ObstacleClearance(Q, obs, self.rho, common=True)
-        rows = clearance.qp_rows(2, self.rate, self._h_max)
         margins = (clearance.clearance, math.inf, math.inf)
+        dyn = self._dynamics(dynamics)
+        if dyn is not None:
+            v = self._velocities(v_prev, (2,), "v_prev")
+            r_f, r_d = dyn.friction_accel, dyn.drive_accel
+            name = "friction" if r_f <= r_d else "drive"
+            poly = AccelerationPolygon(v[None, :], min(r_f, r_d), dyn.polygon_sides, self.dt, name)
+            limits: list[Any] = [poly]
+            a_b = poly.inradius
+            zmp = None
+            if centroid is not None:
+                zmp = self._zmp(Q, _point(centroid, "centroid"), v, dyn)
+                if zmp is not None:
+                    limits.append(zmp)
+                    if zmp.braking_limit > 0:
+                        a_b = min(a_b, zmp.braking_limit)
+            return self._run_dynamic(
+                vn, v, limits, [clearance], poly.limit, a_b, zmp, margins, t0, (2,)
+            )
+        rows = clearance.qp_rows(2, self.rate, self._h_max)
         return self._run(vn, rows, margins, t0, shape=(2,))
 
     def filter_movers(
-        self, Q: ArrayLike, U_nom: ArrayLike, polygon: ConvexPolygon, obstacles: ArrayLike
+        self,
+        Q: ArrayLike,
+        U_nom: ArrayLike,
+        polygon: ConvexPolygon,
+        obstacles: ArrayLike,
+        *,
+        V_prev: ArrayLike | None = None,
+        dynamics: DynamicsParams | None = None,
     ) -> SafetyResult:
         r"""Filter the commands of n robots moving at once (:math:`u \in \mathbb{R}^{2n}`).
 
@@ -433,6 +527,11 @@ class SafetyFilter:
             The object.
         obstacles
             (m, 2) obstacles and failed robots (constants), m.
+        V_prev
+            (n, 2) previous velocities, m/s; needed with ``dynamics``.
+        dynamics
+            With enabled :class:`~mrs_convex.params.DynamicsParams`: every robot's drive
+            polygon and the braking-aware keep-in, clearance and pair rows.
 
         Returns
         -------
@@ -454,13 +553,106 @@ class SafetyFilter:
         clearance = ObstacleClearance(P, obs, self.rho)
         apart = PairClearance(P, self.rho, pairs)
         nv = 2 * n
+        margins = (min(clearance.clearance, apart.clearance), keep_in.boundary, math.inf)
+        dyn = self._dynamics(dynamics)
+        if dyn is not None:
+            V = self._velocities(V_prev, (n, 2), "V_prev")
+            drive = AccelerationPolygon(V, dyn.drive_accel, dyn.polygon_sides, self.dt, "drive")
+            return self._run_dynamic(
+                U.ravel(), V.ravel(), [drive], [keep_in, clearance, apart], drive.limit,
+                drive.inradius, None, margins, t0, (n, 2),
+            )  # fmt: skip
         rows = stack_rows(
             [f.qp_rows(nv, self.rate, self._h_max) for f in (keep_in, clearance, apart)], nv
         )
-        margins = (min(clearance.clearance, apart.clearance), keep_in.boundary, math.inf)
         return self._run(U.ravel(), rows, margins, t0, shape=(n, 2))
 
     # -- internals ----------------------------------------------------------------------
+    @staticmethod
+    def _dynamics(dynamics: Any) -> DynamicsParams | None:
+        if dynamics is None:
+            return None
+        if not isinstance(dynamics, DynamicsParams):
+            raise InvalidInputError(
+                f"dynamics must be DynamicsParams or None, got {type(dynamics).__name__}"
+            )
+        return dynamics if dynamics.enabled else None
+
+    @staticmethod
+    def _velocities(value: ArrayLike | None, shape: tuple[int, ...], name: str) -> FloatArray:
+        if value is None:
+            raise InvalidInputError(
+                f"{name} (the previous velocity) is needed when dynamics are enabled"
+            )
+        v = _point(value, name) if shape == (2,) else _points(value, name, allow_empty=False)
+        if v.shape != shape:
+            raise InvalidInputError(f"{name} must have shape {shape}, got {v.shape}")
+        return v
+
+    def _zmp(
+        self, Q: FloatArray, c_o: FloatArray, v: FloatArray, dyn: DynamicsParams
+    ) -> ZmpLimit | None:
+        """ZMP rows for the support hull of ``Q`` (cached: a rigid translation keeps it)."""
+        rel = Q - c_o
+        key = rel.tobytes()
+        if key != self._zmp_key:
+            idx = convex_hull(rel)
+            val = None
+            if idx.size >= 3:
+                try:
+                    hull = ConvexPolygon(rel[idx])
+                except InvalidInputError:  # a sliver the polygon class rejects: no ZMP rows
+                    hull = None
+                if hull is not None:
+                    val = (hull.inward_normals, -hull.offsets)  # depth of c_o (origin of rel)
+            self._zmp_key, self._zmp_val = key, val
+        if self._zmp_val is None:
+            return None
+        normals, depth = self._zmp_val
+        return ZmpLimit(v, normals, depth, dyn.com_height, dyn.gravity, dyn.zmp_margin, self.dt)
+
+    def _run_dynamic(
+        self,
+        u_nom: FloatArray,
+        v: FloatArray,
+        limits: list[Any],
+        barriers: list[Barrier],
+        a_lim: float,
+        a_brake: float,
+        zmp: ZmpLimit | None,
+        margins: tuple[float, float, float],
+        t0: float,
+        shape: tuple[int, ...],
+    ) -> SafetyResult:
+        """Stack the acceleration limits and the braking-aware barriers, then solve."""
+        nv = u_nom.shape[0]
+        vb = v.reshape(-1, 2)
+        cap = math.sqrt(2.0) * self.v_max
+        lim_rows = [f.qp_rows(nv, self.rate, self._h_max) for f in limits]
+        brk = [
+            BrakingBarrier(b, vb, a_brake, self.dt * a_lim, self.dt, cap).qp_rows(
+                nv, self.rate, self._h_max
+            )
+            for b in barriers
+        ]
+        rows = stack_rows(lim_rows + brk, nv)
+        # Constraint generation on the polygon facets: the first solve keeps, per robot,
+        # the three facets around the direction of u_nom - v (a projection onto a regular
+        # polygon lands on one facet or a vertex); violated facets are added and the QP
+        # re-solved. The subset is a relaxation, so an answer that satisfies every row
+        # is the optimum of the full QP.
+        poly: AccelerationPolygon = limits[0]
+        sides = poly.sides
+        d = (u_nom - v.ravel()).reshape(-1, 2)
+        j0 = np.rint(np.arctan2(d[:, 1], d[:, 0]) * (sides / (2.0 * np.pi))).astype(np.intp)
+        lazy = np.zeros(rows.count, dtype=bool)
+        lazy[: d.shape[0] * sides] = True
+        base = np.arange(d.shape[0]) * sides
+        for k in (-1, 0, 1):
+            lazy[base + (j0 + k) % sides] = False
+        info = _Dynamics(v.ravel(), a_brake, sum(r.count for r in lim_rows), zmp, lazy)
+        return self._run(u_nom, rows, margins, t0, shape=shape, dyn=info)
+
     @staticmethod
     def _check_polygon(polygon: Any) -> ConvexPolygon:
         if not isinstance(polygon, ConvexPolygon):
@@ -545,6 +737,36 @@ class SafetyFilter:
                 notes.append(f"{backend.name}: {sol.status}")
         return None, raw, "", "; ".join(notes)
 
+    def _solve_generated(
+        self,
+        f: FloatArray,
+        A: FloatArray,
+        b: FloatArray,
+        lb: FloatArray,
+        ub: FloatArray,
+        lazy: NDArray[np.bool_],
+    ) -> tuple[FloatArray | None, float, str, str]:
+        """:meth:`_solve_verified` on a working set of rows, adding the rows the answer
+        violates until it satisfies all of them (each answer verified on its subset,
+        the last one on every row)."""
+        tol = self.safety.verify_tol
+        active = ~lazy
+        raw = 0.0
+        for _ in range(8):
+            x, t, who, note = self._solve_verified(f, A[active], b[active], lb, ub, 0)
+            raw += t
+            if x is None:  # a relaxation without an answer: the full QP has none either
+                return None, raw, who, note
+            gap = b - A @ x
+            add = ~active & (gap > tol)
+            if not add.any():
+                if float(gap.max(initial=-math.inf)) <= tol:
+                    return x, raw, who, note
+                break  # pragma: no cover - active rows hold by verification
+            active |= add
+        x, t, who, note = self._solve_verified(f, A, b, lb, ub, 0)
+        return x, raw + t, who, note
+
     def _run(
         self,
         u_nom: FloatArray,
@@ -552,6 +774,7 @@ class SafetyFilter:
         margins: tuple[float, float, float],
         t0: float,
         shape: tuple[int, ...],
+        dyn: _Dynamics | None = None,
     ) -> SafetyResult:
         A, b = rows.A, rows.b
         nv = u_nom.shape[0]
@@ -568,6 +791,8 @@ class SafetyFilter:
             and _inf_norm(u_nom) <= vm
             and (A.shape[0] == 0 or bool((A @ u_nom >= b).all()))
         ):
+            if dyn is not None:
+                common.update(self._accel_and_zmp(u_nom, dyn))
             return SafetyResult(
                 u_nom.reshape(shape).copy(),
                 False,
@@ -581,7 +806,10 @@ class SafetyFilter:
         if box is None:
             box = self._box[nv] = (np.full(nv, -vm), np.full(nv, vm))
         lb, ub = box
-        x, raw, who, note = self._solve_verified(-u_nom, A, b, lb, ub, 0)
+        if dyn is not None and dyn.lazy is not None and dyn.lazy.any():
+            x, raw, who, note = self._solve_generated(-u_nom, A, b, lb, ub, dyn.lazy)
+        else:
+            x, raw, who, note = self._solve_verified(-u_nom, A, b, lb, ub, 0)
         status: Status = "ok"
         reason: str | None = None
         sigma = 0.0
@@ -601,6 +829,8 @@ class SafetyFilter:
                 )
             else:
                 note = f"{note}; relaxed: {note2}"
+        if x is None and dyn is not None:
+            return self._brake(u_nom, rows, lb, ub, dyn, note, raw, common, t0, shape)
         if x is None:
             violated = [
                 f"{rows.label(int(i))} (h = {rows.h[i]:.3g} m)" for i in np.flatnonzero(rows.h < 0)
@@ -625,6 +855,8 @@ class SafetyFilter:
         delta = x - u_nom
         corr = float(np.sqrt(delta @ delta))
         changed = corr > 1e-9 * (1.0 + float(np.sqrt(u_nom @ u_nom)))
+        if dyn is not None:
+            common.update(self._accel_and_zmp(x, dyn))
         return SafetyResult(
             x.reshape(shape),
             changed,
@@ -635,5 +867,73 @@ class SafetyFilter:
             solve_time=raw,
             backend=who,
             relaxation=sigma,
+            **common,
+        )
+
+    def _accel_and_zmp(self, u: FloatArray, dyn: _Dynamics) -> dict[str, float]:
+        """The result's ``accel`` (largest |a_i|) and ``zmp`` (ZMP depth) at command ``u``."""
+        a = (u - dyn.v).reshape(-1, 2) / self.dt
+        out = {"accel": float(np.sqrt(np.einsum("ij,ij->i", a, a)).max())}
+        if dyn.zmp is not None:
+            out["zmp"] = dyn.zmp.zmp_margin(a[0])
+        return out
+
+    def _brake(
+        self,
+        u_nom: FloatArray,
+        rows: Rows,
+        lb: FloatArray,
+        ub: FloatArray,
+        dyn: _Dynamics,
+        note: str,
+        raw: float,
+        common: dict[str, Any],
+        t0: float,
+        shape: tuple[int, ...],
+    ) -> SafetyResult:
+        """No command satisfies every row: brake at a_b along the previous velocity.
+
+        This is the first step of the braking path the last accepted command certified
+        (:class:`~mrs_convex.barriers.BrakingBarrier`): every robot's velocity shrinks by
+        ``a_b dt`` along itself (to zero when slower). The command is checked against
+        the acceleration rows and the speed box; the reason names the rows it cannot
+        meet (and any barrier already negative).
+        """
+        v = dyn.v.reshape(-1, 2)
+        speed = np.sqrt(np.einsum("ij,ij->i", v, v))
+        keep = np.clip(1.0 - dyn.a_brake * self.dt / np.maximum(speed, 1e-300), 0.0, 1.0)
+        cmd = (v * keep[:, None]).ravel()
+        gap = rows.b - rows.A @ cmd
+        tol = self.safety.verify_tol
+        limit_viol = float(gap[: dyn.n_limit].max()) if dyn.n_limit else 0.0
+        box_viol = max(float((lb - cmd).max()), float((cmd - ub).max()))
+        conflict = [rows.label(int(i)) for i in np.flatnonzero(gap > tol)]
+        negative = [
+            f"{rows.label(int(i))} (h = {rows.h[i]:.3g})" for i in np.flatnonzero(rows.h < 0)
+        ]
+        reason = (
+            f"no verified command ({note}); braking at {dyn.a_brake:.3g} m/s^2; "
+            f"rows braking cannot meet: {', '.join(conflict[:5]) or 'none'}"
+        )
+        if len(conflict) > 5:
+            reason += f" and {len(conflict) - 5} more"
+        if negative:
+            reason += "; barriers negative now: " + ", ".join(negative[:5])
+        if limit_viol > tol or box_viol > tol:
+            reason += (
+                f"; the braking command itself violates the acceleration limits by "
+                f"{max(limit_viol, box_viol):.3g} (the state is already outside them)"
+            )
+        logger.debug("safety brake: %s", reason)
+        delta = cmd - u_nom
+        common.update(self._accel_and_zmp(cmd, dyn))
+        return SafetyResult(
+            cmd.reshape(shape),
+            bool(np.any(delta != 0)),
+            float(np.sqrt(delta @ delta)),
+            time.perf_counter() - t0,
+            "brake",
+            reason,
+            solve_time=raw,
             **common,
         )

@@ -444,13 +444,13 @@ def test_bench_rows_are_complete_and_verified():
     from mrs_convex.bench.safety import bench_safety
 
     rows = bench_safety([4], 2, True, backends=["direct:daqp", "qpsolvers:quadprog"], repeats=1)
-    assert len(rows) == 3 * 2 * 2  # methods x backends x modes
+    assert len(rows) == 3 * 2 * 3  # methods x backends x modes (qp, filter, dynamics)
     for r in rows:
         assert r["feasible_rate"] == 1.0 and r["verified_rate"] == 1.0, r
         assert r["failures"] == []
         assert r["max_dev"] < 1e-6  # quadprog and daqp agree
         assert r["time"]["min"] <= r["time"]["median"] <= r["time"]["max"]
-        assert r["mode"] == "filter" or r["fast_rate"] == 0.0
+        assert r["mode"] != "qp" or r["fast_rate"] == 0.0
         assert r["rows"] > 0
 
 

@@ -7,7 +7,14 @@ every size n, the same seeded instances are filtered twice:
 
 * ``qp`` -- fast path off: every step builds, solves and verifies the QP;
 * ``filter`` -- fast path on, as the stage loops run it: a command that already satisfies
-  every row is returned without a solve (``fast_rate`` says how often).
+  every row is returned without a solve (``fast_rate`` says how often);
+* ``dynamics`` -- fast path on, with the dynamic rows of
+  :class:`~mrs_convex.params.DynamicsParams` (defaults): the friction / drive polygons,
+  the ZMP rows (transport, the robots' hull around the octagon's centroid) and the
+  braking-aware barriers, from a previous velocity of up to 0.1 m/s in a random
+  direction (the IAPF-like commands are far beyond the acceleration limits, so nearly
+  every step solves). Its independent check: every acceleration within the disc, every
+  true barrier non-negative after the step.
 
 An instance is a state with n robots under an octagon, 10 obstacles placed just outside
 the clearance of some robots (so clearance rows bind), robots on a jittered grid (pairwise
@@ -35,9 +42,9 @@ from typing import Any
 import numpy as np
 
 from .. import qp
-from ..exceptions import MrsConvexError
+from ..exceptions import InvalidInputError, MrsConvexError
 from ..geometry import ConvexPolygon, balance_halfplanes
-from ..params import IAPFParams, MotionParams, SafetyParams
+from ..params import DynamicsParams, IAPFParams, MotionParams, SafetyParams
 from ..safety import SafetyFilter, SafetyResult
 
 __all__ = ["DEFAULT_SIZES", "bench_safety", "default_backends", "safety_instance"]
@@ -48,6 +55,9 @@ DEFAULT_SIZES = (4, 12, 50)
 QUICK_SIZES = (4, 12)
 N_OBSTACLES = 10
 METHODS = ("mover", "transport", "movers")
+MODES = ("qp", "filter", "dynamics")
+#: The dynamic rows the ``dynamics`` mode runs with.
+DYNAMICS = DynamicsParams()
 #: Tolerance of the independent after-step barrier check, m.
 CHECK_TOL = 1e-8
 
@@ -83,21 +93,67 @@ def safety_instance(n: int, seed: int, *, method: str = "movers") -> dict[str, A
     a = rng.uniform(0, 2 * np.pi, n)
     speed = rng.uniform(0.3, 1.0, n) * v_max
     commands = np.column_stack([np.cos(a), np.sin(a)]) * speed[:, None]
+    b = rng.uniform(0, 2 * np.pi, n)
+    v_prev = np.column_stack([np.cos(b), np.sin(b)]) * rng.uniform(0.0, 0.1, n)[:, None]
     return {
         "polygon": polygon,
         "robots": robots,
         "obstacles": np.array(obstacles).reshape(-1, 2),
         "commands": commands,
+        "v_prev": v_prev,
     }
 
 
-def _call(filt: SafetyFilter, method: str, inst: dict[str, Any]) -> SafetyResult:
+def _call(
+    filt: SafetyFilter, method: str, inst: dict[str, Any], dyn: DynamicsParams | None = None
+) -> SafetyResult:
     R, obs, U, poly = inst["robots"], inst["obstacles"], inst["commands"], inst["polygon"]
+    V = inst["v_prev"]
     if method == "mover":
-        return filt.filter_mover(R[0], U[0], poly, obs, R[1:] if R.shape[0] > 1 else None)
+        sup = R[1:] if R.shape[0] > 1 else None
+        if dyn is None:
+            return filt.filter_mover(R[0], U[0], poly, obs, sup)
+        return filt.filter_mover(R[0], U[0], poly, obs, sup, v_prev=V[0], dynamics=dyn)
     if method == "transport":
-        return filt.filter_transport(R, U[0], obs)
-    return filt.filter_movers(R, U, poly, obs)
+        if dyn is None:
+            return filt.filter_transport(R, U[0], obs)
+        return filt.filter_transport(
+            R, U[0], obs, v_prev=V[0], dynamics=dyn, centroid=poly.centroid
+        )
+    if dyn is None:
+        return filt.filter_movers(R, U, poly, obs)
+    return filt.filter_movers(R, U, poly, obs, V_prev=V, dynamics=dyn)
+
+
+def _check_dynamics(
+    res: SafetyResult, method: str, inst: dict[str, Any], filt: SafetyFilter, dyn: DynamicsParams
+) -> bool:
+    """Independent check of a dynamic step: accelerations in the disc, true barriers >= 0."""
+    R, obs, poly, V = inst["robots"], inst["obstacles"], inst["polygon"], inst["v_prev"]
+    cmd = np.asarray(res.command, float)
+    if method == "transport":
+        movers, U, Vp, others = (
+            R,
+            np.broadcast_to(cmd, R.shape),
+            np.broadcast_to(V[0], R.shape),
+            obs,
+        )
+        limit = min(dyn.friction_accel, dyn.drive_accel)
+    elif method == "mover":
+        movers, U, Vp, others = R[:1], cmd[None, :], V[:1], np.concatenate([obs, R[1:]])
+        limit = dyn.drive_accel
+    else:
+        movers, U, Vp, others = R, cmd, V, obs
+        limit = dyn.drive_accel
+    acc = np.linalg.norm(U - Vp, axis=1) / filt.dt
+    ok = bool(np.all(np.isfinite(cmd)) and np.all(acc <= limit * (1 + 1e-9)))
+    nxt = movers + filt.dt * U
+    if others.shape[0]:
+        d = np.linalg.norm(nxt[:, None] - others[None], axis=-1) - filt.rho
+        ok &= bool(d.min() >= -CHECK_TOL)
+    if method != "transport":
+        ok &= bool(poly.signed_distances(nxt).min() - filt.safety.boundary_margin >= -CHECK_TOL)
+    return ok
 
 
 def _check(res: SafetyResult, method: str, inst: dict[str, Any], filt: SafetyFilter) -> bool:
@@ -199,6 +255,7 @@ def bench_safety(
     backends: Sequence[str] | None = None,
     repeats: int | None = None,
     seed: int = 0,
+    modes: Sequence[str] = MODES,
 ) -> list[dict[str, Any]]:
     """Time the safety filter per step against the raw backend solve, for every backend.
 
@@ -218,6 +275,8 @@ def bench_safety(
         Timed calls per instance (after one warm-up call; default 5, quick 2).
     seed
         Seed of the instances.
+    modes
+        ``"qp"``, ``"filter"``, ``"dynamics"`` (module docstring).
 
     Returns
     -------
@@ -233,16 +292,20 @@ def bench_safety(
     rows: list[dict[str, Any]] = []
     for method in methods:
         if method not in METHODS:
-            raise ValueError(f"unknown safety bench method {method!r}; known: {METHODS}")
+            raise InvalidInputError(f"unknown safety bench method {method!r}; known: {METHODS}")
+    for mode in modes:
+        if mode not in MODES:
+            raise InvalidInputError(f"unknown safety bench mode {mode!r}; known: {MODES}")
+    for method in methods:
         for n in sizes:
             insts = [safety_instance(n, seed + k, method=method) for k in range(n_inst)]
             ref_filter = SafetyFilter(SafetyParams(), iapf, dt, fast_path=False)
             reference = [_call(ref_filter, method, inst).command for inst in insts]
+            dyn_ref = [_call(ref_filter, method, inst, DYNAMICS).command for inst in insts]
             for backend in names:
-                for mode in ("qp", "filter"):
-                    rows.append(
-                        _bench_one(method, backend, mode, n, insts, reference, iapf, dt, reps)
-                    )
+                for mode in modes:
+                    ref = dyn_ref if mode == "dynamics" else reference
+                    rows.append(_bench_one(method, backend, mode, n, insts, ref, iapf, dt, reps))
                     log.info(
                         "safety %s %s %s n=%d: %.3g ms", method, backend, mode, n,
                         1e3 * (rows[-1]["time"] or {}).get("median", math.nan),
@@ -270,7 +333,7 @@ def _bench_one(
     }
     try:
         filt = SafetyFilter(
-            SafetyParams(backend=backend, fallback=None), iapf, dt, fast_path=(mode == "filter")
+            SafetyParams(backend=backend, fallback=None), iapf, dt, fast_path=(mode != "qp")
         )
     except MrsConvexError as exc:
         row["skipped"] = str(exc)
@@ -287,10 +350,11 @@ def _bench_one(
     max_dev = 0.0
     for inst, ref in zip(insts, reference, strict=True):
         try:
-            _call(filt, method, inst)  # warm-up: builds per-shape caches (cvxpy problems)
+            dyn = DYNAMICS if mode == "dynamics" else None
+            _call(filt, method, inst, dyn)  # warm-up: builds per-shape caches (cvxpy problems)
             for _ in range(reps):
                 t0 = time.perf_counter()
-                res = _call(filt, method, inst)
+                res = _call(filt, method, inst, dyn)
                 step = time.perf_counter() - t0
                 total += 1
                 steps.append(step)
@@ -301,12 +365,17 @@ def _bench_one(
                     solves.append(res.solve_time)
                     ratios.append(step / res.solve_time)
                     overheads.append(step - res.solve_time)
-                if res.status == "hold":
+                if res.status in ("hold", "brake"):
                     if len(failures) < 10:
-                        failures.append(f"hold: {res.reason}")
+                        failures.append(f"{res.status}: {res.reason}")
                     continue
                 answered += 1
-                if _check(res, method, inst, filt):
+                ok = (
+                    _check_dynamics(res, method, inst, filt, DYNAMICS)
+                    if dyn is not None
+                    else _check(res, method, inst, filt)
+                )
+                if ok:
                     verified += 1
                 elif len(failures) < 10:
                     failures.append("command fails the independent barrier check")
