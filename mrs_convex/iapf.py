@@ -669,10 +669,13 @@ def choose_temporary_target(
         )
     if float(np.linalg.norm(g - p)) <= _MIN_DIST:
         raise InvalidInputError("choose_temporary_target: the robot is already at its target")
+    # Eq. 3.12 for every involved obstacle at once (u of Eq. 3.13 is the same for all):
+    # rows 2k, 2k + 1 are P1, P2 of obstacle involved[k], as candidate_targets gives them
+    u = perpendicular_direction(p, g)
     cands = np.empty((2 * involved.size, 2))
+    cands[0::2] = obs[involved] + params.rho_o * u
+    cands[1::2] = obs[involved] - params.rho_o * u
     source = np.repeat(involved, 2).astype(np.intp)
-    for k, j in enumerate(involved):
-        cands[2 * k], cands[2 * k + 1] = candidate_targets(p, g, obs[j], params.rho_o)
     inside = np.asarray(polygon.contains(cands), dtype=bool)
     dmin = np.min(np.linalg.norm(cands[:, None, :] - obs[None, :, :], axis=-1), axis=1)
     feasible = inside & (dmin >= params.rho_o - tol)
