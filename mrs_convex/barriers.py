@@ -50,6 +50,7 @@ __all__ = [
     "AccelerationPolygon",
     "BalanceCone",
     "Barrier",
+    "Braking",
     "BrakingBarrier",
     "KeepIn",
     "ObstacleClearance",
@@ -533,7 +534,7 @@ class ZmpLimit(RowFamily):
 
     def zmp_margin(self, accel: FloatArray) -> float:
         """``min_e d_e - (h/g) n_e^T a``: the ZMP's depth in the hull under ``accel``, m."""
-        return float(np.min(self.depth - (self.normals @ accel) / self.ratio))
+        return float((self.depth - (self.normals @ accel) / self.ratio).min())
 
     def qp_rows(self, nv: int, rate: float, h_max: float) -> Rows:
         lim = self.ratio * (self.depth - self.margin)
@@ -543,6 +544,42 @@ class ZmpLimit(RowFamily):
             self.depth - self.margin,
             lambda i: f"tipping (ZMP) at support-hull edge {i}",
         )
+
+
+@dataclass
+class Braking:
+    """The braking model of one step, shared by every :class:`BrakingBarrier`.
+
+    Attributes
+    ----------
+    v_prev
+        (n, 2) previous velocities of the robots of the decision vector (n = 1 for one
+        mover or the common transport velocity), m/s.
+    a_brake
+        a_b, m/s^2.
+    r
+        Largest velocity change one step allows, ``dt * R``, m/s.
+    dt
+        Time step, s.
+    v_cap
+        Upper bound on any robot's speed after the step, m/s (pruning).
+    """
+
+    v_prev: FloatArray
+    a_brake: float
+    r: float
+    dt: float
+    v_cap: float
+
+    def __post_init__(self) -> None:
+        speed = np.sqrt(np.einsum("ij,ij->i", self.v_prev, self.v_prev))
+        s = min(float(speed.max()) + self.r, self.v_cap)
+        #: a row whose h exceeds this (per unit weight) holds for every allowed u, m
+        self.h_cap = (self.dt * s + s * s / (2.0 * self.a_brake)) * (1.0 + 1e-12)
+        #: per robot: (r^2 - |v|^2) / (2 a_b dt), the constant of L_i / dt
+        self.const = (self.r * self.r - speed * speed) / (2.0 * self.a_brake * self.dt)
+        #: 1 / (a_b dt), the coefficient of v_i^T u_i in L_i / dt
+        self.gain = 1.0 / (self.a_brake * self.dt)
 
 
 class BrakingBarrier(RowFamily):
@@ -594,55 +631,28 @@ class BrakingBarrier(RowFamily):
     ----------
     base
         The barrier (keep-in, clearance, pair clearance, balance) in its usual form.
-    v_prev
-        (n, 2) previous velocities of the robots of the decision vector (n = 1 for one
-        mover or the common transport velocity).
-    a_brake
-        a_b, m/s^2.
-    r
-        Largest velocity change one step allows, ``dt * R``, m/s.
-    dt
-        Time step, s.
-    v_cap
-        Upper bound on any robot's speed after the step, m/s (pruning).
+    brake
+        The braking model of the step (:class:`Braking`), shared by every barrier.
     """
 
     kind = "braking"
 
-    def __init__(
-        self,
-        base: Barrier,
-        v_prev: FloatArray,
-        a_brake: float,
-        r: float,
-        dt: float,
-        v_cap: float,
-    ) -> None:
+    def __init__(self, base: Barrier, brake: Braking) -> None:
         self.base = base
-        self.v_prev = v_prev
-        self.a_brake = float(a_brake)
-        self.r = float(r)
-        self.dt = float(dt)
-        speed = np.sqrt(np.einsum("ij,ij->i", v_prev, v_prev))
-        s = min(float(speed.max()) + self.r, v_cap)
-        #: a row whose h exceeds this holds for every allowed u (per unit weight), m
-        self.h_cap = (self.dt * s + s * s / (2.0 * self.a_brake)) * (1.0 + 1e-12)
-        self._const = (self.r * self.r - speed * speed) / (2.0 * self.a_brake * self.dt)
+        self.brake = brake
 
     def qp_rows(self, nv: int, rate: float, h_max: float) -> Rows:
-        base = self.base
+        base, m = self.base, self.brake
         h = base.compute_barrier()
-        keep = np.flatnonzero(h < base.box_factor * self.h_cap)
+        keep = np.flatnonzero(h < base.box_factor * m.h_cap)
         if not keep.size:
             return Rows(_EMPTY.reshape(0, nv), _EMPTY, _EMPTY)
         hk = h[keep]
         J = base.compute_jacobian(keep, nv)
-        n = self.v_prev.shape[0]
+        n = m.v_prev.shape[0]
         Jb = J.reshape(keep.size, n, 2)
         w = np.sqrt(np.einsum("rik,rik->ri", Jb, Jb))  # (k, n) block norms
-        A = (Jb - (w[:, :, None] / (self.a_brake * self.dt)) * self.v_prev[None]).reshape(
-            keep.size, nv
-        )
-        b = -hk / self.dt + w @ self._const
-        tight = base.slack(keep, 1.0 / self.dt)
+        A = (Jb - (w * m.gain)[:, :, None] * m.v_prev[None]).reshape(keep.size, nv)
+        b = -hk / m.dt + w @ m.const
+        tight = base.slack(keep, 1.0 / m.dt)
         return Rows(A, b, hk, lambda i: f"braking {base.label(int(keep[i]))}", tight)

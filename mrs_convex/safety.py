@@ -115,6 +115,7 @@ from .barriers import (
     AccelerationPolygon,
     BalanceCone,
     Barrier,
+    Braking,
     BrakingBarrier,
     KeepIn,
     ObstacleClearance,
@@ -629,27 +630,27 @@ class SafetyFilter:
         vb = v.reshape(-1, 2)
         cap = math.sqrt(2.0) * self.v_max
         lim_rows = [f.qp_rows(nv, self.rate, self._h_max) for f in limits]
-        brk = [
-            BrakingBarrier(b, vb, a_brake, self.dt * a_lim, self.dt, cap).qp_rows(
-                nv, self.rate, self._h_max
-            )
-            for b in barriers
-        ]
+        model = Braking(vb, a_brake, self.dt * a_lim, self.dt, cap)
+        brk = [BrakingBarrier(b, model).qp_rows(nv, self.rate, self._h_max) for b in barriers]
         rows = stack_rows(lim_rows + brk, nv)
         # Constraint generation on the polygon facets: the first solve keeps, per robot,
         # the three facets around the direction of u_nom - v (a projection onto a regular
         # polygon lands on one facet or a vertex); violated facets are added and the QP
         # re-solved. The subset is a relaxation, so an answer that satisfies every row
         # is the optimum of the full QP.
-        poly: AccelerationPolygon = limits[0]
-        sides = poly.sides
-        d = (u_nom - v.ravel()).reshape(-1, 2)
-        j0 = np.rint(np.arctan2(d[:, 1], d[:, 0]) * (sides / (2.0 * np.pi))).astype(np.intp)
-        lazy = np.zeros(rows.count, dtype=bool)
-        lazy[: d.shape[0] * sides] = True
-        base = np.arange(d.shape[0]) * sides
-        for k in (-1, 0, 1):
-            lazy[base + (j0 + k) % sides] = False
+        # (Only for several robots: with one, the 16 rows cost DAQP less than the mask.)
+        lazy = None
+        n_rob = vb.shape[0]
+        if n_rob > 1:
+            sides = limits[0].sides
+            d = (u_nom - v.ravel()).reshape(-1, 2)
+            j0 = np.rint(np.arctan2(d[:, 1], d[:, 0]) * (sides / (2.0 * np.pi))).astype(np.intp)
+            lazy = np.zeros(rows.count, dtype=bool)
+            lazy[: n_rob * sides] = True
+            base = np.arange(n_rob) * sides
+            lazy[base + (j0 - 1) % sides] = False
+            lazy[base + j0 % sides] = False
+            lazy[base + (j0 + 1) % sides] = False
         info = _Dynamics(v.ravel(), a_brake, sum(r.count for r in lim_rows), zmp, lazy)
         return self._run(u_nom, rows, margins, t0, shape=shape, dyn=info)
 
@@ -872,11 +873,15 @@ class SafetyFilter:
 
     def _accel_and_zmp(self, u: FloatArray, dyn: _Dynamics) -> dict[str, float]:
         """The result's ``accel`` (largest |a_i|) and ``zmp`` (ZMP depth) at command ``u``."""
+        if u.shape[0] == 2:  # one velocity: plain floats
+            ax = (float(u[0]) - float(dyn.v[0])) / self.dt
+            ay = (float(u[1]) - float(dyn.v[1])) / self.dt
+            out = {"accel": math.hypot(ax, ay)}
+            if dyn.zmp is not None:
+                out["zmp"] = dyn.zmp.zmp_margin(np.array([ax, ay]))
+            return out
         a = (u - dyn.v).reshape(-1, 2) / self.dt
-        out = {"accel": float(np.sqrt(np.einsum("ij,ij->i", a, a)).max())}
-        if dyn.zmp is not None:
-            out["zmp"] = dyn.zmp.zmp_margin(a[0])
-        return out
+        return {"accel": float(np.sqrt(np.einsum("ij,ij->i", a, a)).max())}
 
     def _brake(
         self,

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mrs_convex import ConvexPolygon, DynamicsParams, IAPFParams, InvalidInputError, SafetyParams
-from mrs_convex.barriers import AccelerationPolygon, BrakingBarrier, KeepIn
+from mrs_convex.barriers import AccelerationPolygon, Braking, BrakingBarrier, KeepIn
 from mrs_convex.safety import SafetyFilter
 
 DT = 0.002
@@ -113,7 +113,7 @@ def test_braking_row_by_hand():
     d = DynamicsParams(drive_accel=3.0)
     a_b, r = 3.0 * COS, DT * 3.0
     q, v = np.array([1.4, 1.0]), np.array([[2.0, 0.0]])  # h = 0.6 to the edge x = 2
-    b = BrakingBarrier(KeepIn(q[None], SQUARE, 0.0, single=True), v, a_b, r, DT, 20.0)
+    b = BrakingBarrier(KeepIn(q[None], SQUARE, 0.0, single=True), Braking(v, a_b, r, DT, 20.0))
     rows = b.qp_rows(2, 1.0, 1.0)
     edges = SQUARE.inward_normals
     i = int(np.argmin(np.linalg.norm(edges - [-1.0, 0.0], axis=1)))  # the edge x = 2
