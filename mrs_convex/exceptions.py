@@ -64,7 +64,7 @@ class SolverError(MrsConvexError, RuntimeError):
     message
         Human-readable description.
     backend
-        Name of the backend (e.g. ``"cvxpy/CLARABEL"``, ``"qpsolvers/daqp"``).
+        Name of the backend (e.g. ``"cvxpy:CLARABEL"``, ``"direct:daqp"``).
     """
 
     def __init__(self, message: str, backend: str | None = None) -> None:
