@@ -316,3 +316,27 @@ def test_an_answer_that_breaks_only_the_friction_polygon_is_rejected():
     r = f.filter_transport(SUPPORT, [1.0, 0.0], NONE, v_prev=np.zeros(2), dynamics=d)
     assert r.status == "brake" and "liar: answer violates" in r.reason
     np.testing.assert_array_equal(r.command, [0.0, 0.0])
+
+
+def test_braking_aware_balance_keeps_the_cone_along_the_braking_path():
+    from mrs_convex.geometry import balance_halfplanes
+
+    sup = np.array([[0.3, 0.3], [1.7, 0.3]])  # do not hold c_o = (1, 1) alone
+    d = DynamicsParams()
+    a_b = d.drive_accel * COS
+    v = np.array([1.2, -0.4])  # braking needs |v|^2 / (2 a_b) = 0.272 m
+    n_t, off_t = balance_halfplanes(SQUARE.centroid, sup, margin=0.02, reach=SQUARE.diameter)
+    side = int(np.argmin(n_t @ v))  # the half-plane v heads out of
+    # q on the vertical through c_o with h = 0.275 m to that (tightened) half-plane
+    t = (0.275 + off_t[side] - n_t[side] @ [1.0, 1.0]) / n_t[side][1]
+    q = np.array([1.0, 1.0 + t])
+    res = make().filter_mover(q, [10.0, -10.0], SQUARE, NONE, sup, v_prev=v, dynamics=d)
+    free = make().filter_mover(q, [10.0, -10.0], SQUARE, NONE, None, v_prev=v, dynamics=d)
+    assert res.status == "ok" and res.changed
+    assert res.n_rows > free.n_rows  # the braking balance row is in the QP ...
+    assert np.linalg.norm(res.command - free.command) > 1e-3  # ... and binds
+    assert res.accel <= d.drive_accel * (1 + 1e-9)
+    normals, offsets = balance_halfplanes(SQUARE.centroid, sup)  # zero margin
+    path = _brake_path(q + DT * res.command, res.command, a_b)
+    assert np.min(path @ normals.T - offsets) >= -1e-9
+    assert SQUARE.signed_distances(path).min() >= -1e-9
