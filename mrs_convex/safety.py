@@ -78,6 +78,19 @@ met at the start of a move. Then:
    status ``"hold"`` and a ``reason`` naming the violated barriers. The caller records a
    ``safety_hold`` (or ``safety_relaxed``) event. A command is never returned unverified.
 
+**Dynamic rows** (optional: ``v_prev=`` and ``dynamics=DynamicsParams(...)`` on each
+method). The command is then the next velocity :math:`u_k` of robots that have velocity
+state, with :math:`a = (u_k - u_{k-1})/\Delta t`; rows, all linear in :math:`u_k`: the
+friction polygon :math:`\|a\| \le \eta \mu g` and the drive polygon (inscribed
+N-gons), the ZMP rows :math:`n_e^\top a \le (g/h)(d_e - \delta)` (transport, with the
+centroid), and the braking-aware forms of keep-in, clearance, balance and pair
+clearance, which replace the first-order rows above (derivation in
+:class:`~mrs_convex.barriers.BrakingBarrier`). Polygon facets of several robots are
+solved by constraint generation (the answer satisfies every row). When no command
+satisfies them, the robots brake at :math:`a_b` along their velocity -- the first step of
+the path the last accepted command certified -- with status ``"brake"`` and a reason
+naming the rows (never an instant stop, never an unchecked command).
+
 The rows come from small barrier classes (:mod:`mrs_convex.barriers`: ``KeepIn``,
 ``ObstacleClearance``, ``PairClearance``, ``BalanceCone``), each declaring h and its
 Jacobian; each filter method composes the ones it needs and stacks their rows.

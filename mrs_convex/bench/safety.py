@@ -13,8 +13,8 @@ every size n, the same seeded instances are filtered twice:
   the ZMP rows (transport, the robots' hull around the octagon's centroid) and the
   braking-aware barriers, from a previous velocity of up to 0.1 m/s in a random
   direction (the IAPF-like commands are far beyond the acceleration limits, so nearly
-  every step solves). Its independent check: every acceleration within the disc, every
-  true barrier non-negative after the step.
+  every step solves). Its independent check: every acceleration within the disc (up to
+  the filter's ``verify_tol / dt``), every true barrier non-negative after the step.
 
 An instance is a state with n robots under an octagon, 10 obstacles placed just outside
 the clearance of some robots (so clearance rows bind), robots on a jittered grid (pairwise
@@ -146,7 +146,9 @@ def _check_dynamics(
         movers, U, Vp, others = R, cmd, V, obs
         limit = dyn.drive_accel
     acc = np.linalg.norm(U - Vp, axis=1) / filt.dt
-    ok = bool(np.all(np.isfinite(cmd)) and np.all(acc <= limit * (1 + 1e-9)))
+    # the filter accepts rows violated by verify_tol (m/s): dt * that in acceleration
+    acc_tol = limit * 1e-9 + filt.safety.verify_tol / filt.dt
+    ok = bool(np.all(np.isfinite(cmd)) and np.all(acc <= limit + acc_tol))
     nxt = movers + filt.dt * U
     if others.shape[0]:
         d = np.linalg.norm(nxt[:, None] - others[None], axis=-1) - filt.rho

@@ -233,6 +233,8 @@ def solve_qp(problem: QPProblem, backend: str = "direct:daqp") -> QPSolution:
     """Solve one problem with the backend ``backend`` (kept between calls, default settings).
 
     Consumers that solve many QPs hold their own :func:`make_backend` object instead.
+    The kept backends own buffers: call this from one thread (a thread of its own needs
+    its own :func:`make_backend`).
     """
     problem.check()
     return _cached_backend(backend).solve(problem)
