@@ -340,3 +340,19 @@ def test_braking_aware_balance_keeps_the_cone_along_the_braking_path():
     path = _brake_path(q + DT * res.command, res.command, a_b)
     assert np.min(path @ normals.T - offsets) >= -1e-9
     assert SQUARE.signed_distances(path).min() >= -1e-9
+
+
+def test_tipping_state_brakes_and_says_the_acceleration_rows_fail():
+    # c_o outside the support hull: no acceleration keeps the ZMP inside
+    d = DynamicsParams()
+    r = make().filter_transport(
+        SUPPORT, [1.0, 0.0], NONE, v_prev=np.array([0.5, 0.0]), dynamics=d,
+        centroid=np.array([0.7, 0.0]),
+    )  # fmt: skip
+    assert r.status == "brake"
+    assert "tipping (ZMP)" in r.reason and "violates the acceleration limits" in r.reason
+    assert r.accel == pytest.approx(min(d.friction_accel, d.drive_accel) * COS)
+    assert r.zmp < 0
+    out = r.as_dict()
+    assert out["status"] == "brake" and out["accel"] == pytest.approx(r.accel)
+    assert out["zmp"] == pytest.approx(r.zmp)
