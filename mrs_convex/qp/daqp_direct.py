@@ -63,11 +63,10 @@ class DaqpDirect:
     def solve(self, problem: QPProblem) -> QPSolution:
         """Solve ``problem``; raise :class:`SolverError` if DAQP rejects the data."""
         p = problem
-        nv = p.n
+        nv = p.q.shape[0]
         lb, ub = p.lb, p.ub
         ms = nv if (lb is not None or ub is not None) else 0
-        G = None if p.G is None or not p.G.shape[0] else p.G
-        A = None if p.A is None or not p.A.shape[0] else p.A
+        G, A = p.G, p.A
         mi = 0 if G is None else G.shape[0]
         me = 0 if A is None else A.shape[0]
         bu, bl, sense = self._buffers(ms, mi, me)
@@ -81,15 +80,15 @@ class DaqpDirect:
         if me:
             bu[ms + mi :] = p.b
             bl[ms + mi :] = p.b
-        if G is not None and A is not None:
+            sense[ms + mi :] = 5
+        if mi and me:
             C = np.vstack([_dense(G), _dense(A)])
-        elif G is not None:
+        elif mi:
             C = _dense(G)
-        elif A is not None:
+        elif me:
             C = _dense(A)
         else:
             C = np.zeros((0, nv))
-        sense[ms + mi :] = 5
         H = _dense(p.P)
         if C.shape[1] != nv or H.shape != (nv, nv):  # DAQP would read past the arrays
             p.check()
@@ -99,11 +98,10 @@ class DaqpDirect:
         except Exception as exc:  # daqp raises plain errors on malformed data
             raise SolverError(f"DAQP failed: {exc}", backend=self.name) from exc
         t = time.perf_counter() - t0
-        ok = flag > 0
-        return QPSolution(
-            p, np.asarray(x, dtype=float) if ok else None, ok, t, self.name, f"exitflag {flag}"
-        )
+        if flag > 0:
+            return QPSolution(p, np.asarray(x, dtype=float), True, t, self.name, f"exitflag {flag}")
+        return QPSolution(p, None, False, t, self.name, f"exitflag {flag}")
 
 
 def _dense(M: Any) -> NDArray[np.float64]:
-    return M.toarray() if hasattr(M, "toarray") else M
+    return M if type(M) is np.ndarray else (M.toarray() if hasattr(M, "toarray") else M)
