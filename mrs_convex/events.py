@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from .exceptions import InvalidInputError
 
-__all__ = ["EVENT_KINDS", "Event", "RobotId"]
+__all__ = ["EVENT_KINDS", "FAILURE_KINDS", "Event", "Failure", "RobotId"]
 
 #: A robot's thesis number (1-based), or ``"mrs"`` for the whole system in transport.
 RobotId = int | Literal["mrs"]
@@ -72,3 +72,73 @@ class Event:
             "by": list(self.by),
             **({"detail": self.detail} if self.detail else {}),
         }
+
+
+#: Every kind of stage failure, with what it means. The campaign counts failures by kind.
+FAILURE_KINDS: dict[str, str] = {
+    "collision": "a robot came closer than rho_c to an obstacle, failed robot or robot",
+    "left_object": "a robot left the object (inward boundary distance below zero)",
+    "tipped": "the object's centroid left the support polygon",
+    "trapped": "a local minimum after the escape budget (motion.max_escapes) was spent",
+    "no_escape": "a local minimum with no usable temporary target (Sec. 3.4 / 4.2)",
+    "time_limit": "a stage did not finish within motion.max_time",
+    "queue_stuck": "no waiting robot can reposition (Sec. 3.6)",
+    "infeasible": "the reconfiguration has no feasible formation or spot",
+    "too_few_robots": "fewer than 3 survivors (Sec. 3.1: n - m >= 3)",
+    "mission_time_limit": "the mission's own time limit was reached",
+    "goal_missed": "the mission ended away from its last waypoint",
+}
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Why a stage (or a mission) could not complete: a record, not a sentence.
+
+    Attributes
+    ----------
+    kind
+        One of :data:`FAILURE_KINDS`.
+    t
+        Simulated time of the failure, s.
+    robot
+        The robot responsible (thesis number), ``"mrs"``, or ``None``.
+    obstacles
+        Labels of the obstacles involved (``"A"``, ``"robot 4"``, ...).
+    message
+        The human-readable reason (what ``failure`` strings used to carry alone).
+    stage
+        Where it happened, for a mission (``"transport I -> II"``, ...), else ``""``.
+    """
+
+    kind: str
+    t: float
+    robot: RobotId | None
+    obstacles: tuple[str, ...] = ()
+    message: str = ""
+    stage: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAILURE_KINDS:
+            raise InvalidInputError(
+                f"unknown failure kind {self.kind!r}; known: {sorted(FAILURE_KINDS)}"
+            )
+
+    def __str__(self) -> str:
+        return self.message
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able form: ``{"kind", "t", "robot", "obstacles", "message", "stage"}``."""
+        return {
+            "kind": self.kind,
+            "t": round(float(self.t), 6),
+            "robot": self.robot,
+            "obstacles": list(self.obstacles),
+            "message": self.message,
+            "stage": self.stage,
+        }
+
+    def event(self) -> Event:
+        """The ``failure`` event that reports it."""
+        robot: RobotId = "mrs" if self.robot is None else self.robot
+        detail = {"reason": self.message, "kind": self.kind}
+        return Event("failure", robot, self.t, self.obstacles, detail)

@@ -55,21 +55,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .assignment import Assignment, assign_targets
-from .balance import RepositionQueue, reposition_feasible, support_margin
-from .events import Event
+from .balance import RepositionQueue, reposition_feasible
+from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError, SolverError
 from .geometry import ConvexPolygon, Obstacle, as_points, hull_margin
-from .iapf import (
-    StallDetector,
-    choose_temporary_target,
-    involved_obstacles,
-    local_minimum_condition,
-    reaching_target_condition,
-    robot_forces,
-)
+from .iapf import choose_temporary_target, involved_obstacles, robot_forces
 from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+from .sim.escape import EscapeChoice, EscapePolicy
+from .sim.loop import Command, MoverState, State, StepRules, simulate
+from .sim.monitors import Balance, Boundary, Clearance
+from .sim.trajectory import TemporaryTarget, Trajectory
+from .util import finite_or_none, obstacle_dict
 
-__all__ = ["ReconfigurationResult", "RobotMove", "reconfigure"]
+__all__ = ["MoverController", "ReconfigurationResult", "RobotMove", "reconfigure"]
 
 logger = logging.getLogger(__name__)
 
@@ -77,10 +75,6 @@ FloatArray = NDArray[np.float64]
 
 #: Slack of the invariant checks (collision, boundary, balance), m.
 _CHECK_TOL = 1e-9
-
-
-def _fin(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 @dataclass
@@ -115,11 +109,21 @@ class RobotMove:
     safety_changed, safety_correction, safety_qp_time
         (k,) per-step safety-filter record (False / 0 without a filter).
     safety_status
-        Per-step filter status (``"off"`` without a filter).
+        Per-step filter status (``"off"`` where no filter ran).
     temporary_targets
-        One dict per temporary target taken (time, point, level, involved obstacles).
+        One :class:`~mrs_convex.sim.TemporaryTarget` per temporary target taken (``target``
+        is the point, ``rule`` the level ``"thesis"`` / ``"relaxed"``).
     reached
         The reaching-final-target condition held.
+    robot_ids
+        Thesis numbers of the rows of ``positions``.
+    positions
+        (k, n, 2) every robot under the object at every step (the mover's row is
+        ``path``; the others stand still while it moves), m.
+    failure_record
+        Why the move failed (:class:`~mrs_convex.events.Failure`), or ``None``.
+    trajectory
+        The kernel's record of the move.
     """
 
     robot: int
@@ -141,8 +145,50 @@ class RobotMove:
     safety_correction: FloatArray
     safety_qp_time: FloatArray
     safety_status: list[str]
-    temporary_targets: list[dict[str, Any]] = field(default_factory=list)
+    temporary_targets: list[TemporaryTarget] = field(default_factory=list)
     reached: bool = False
+    robot_ids: tuple[int, ...] = ()
+    positions: FloatArray | None = None
+    failure_record: Failure | None = None
+    trajectory: Trajectory | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_trajectory(
+        cls, traj: Trajectory, row: int, start: FloatArray, target: FloatArray
+    ) -> RobotMove:
+        """The move's record from the kernel's :class:`~mrs_convex.sim.Trajectory`."""
+        return cls(
+            robot=int(traj.robot),  # type: ignore[arg-type]
+            start=np.array(start, dtype=float),
+            target=np.array(target, dtype=float),
+            times=traj.t,
+            path=traj.positions[:, row, :],
+            goal=traj.goal,
+            att=traj.forces["att"],
+            rep_o=traj.forces["rep_o"],
+            rep_e=traj.forces["rep_e"],
+            total=traj.total,
+            nominal=traj.nominal,
+            command=traj.command,
+            clearance=traj.values["clearance"],
+            boundary=traj.values["boundary"],
+            balance=traj.values["balance"],
+            safety_changed=traj.safety_changed,
+            safety_correction=traj.safety_correction,
+            safety_qp_time=traj.safety_qp_time,
+            safety_status=list(traj.safety_status),
+            temporary_targets=list(traj.temporary_targets),
+            reached=traj.success,
+            robot_ids=traj.robot_ids,
+            positions=traj.positions,
+            failure_record=traj.failure,
+            trajectory=traj,
+        )
+
+    @property
+    def failure(self) -> str | None:
+        """Why the move failed, or ``None``."""
+        return None if self.failure_record is None else self.failure_record.message
 
     @property
     def force_magnitude(self) -> FloatArray:
@@ -177,10 +223,12 @@ class RobotMove:
             "steps": int(self.times.shape[0]),
             "travel": self.travel,
             "reached": self.reached,
-            "temporary_targets": self.temporary_targets,
-            "min_clearance": _fin(float(np.min(self.clearance))),
+            "temporary_targets": [tt.as_dict() for tt in self.temporary_targets],
+            "min_clearance": finite_or_none(float(np.min(self.clearance))),
             "min_boundary": float(np.min(self.boundary)),
-            "min_balance": _fin(float(np.min(self.balance))),
+            "min_balance": finite_or_none(float(np.min(self.balance))),
+            "failure": None if self.failure_record is None else self.failure_record.as_dict(),
+            "robot_ids": list(self.robot_ids),
         }
         if arrays:
             for name in (
@@ -199,10 +247,12 @@ class RobotMove:
                 "safety_qp_time",
             ):
                 out[name] = np.asarray(getattr(self, name)).tolist()
-            out["clearance"] = [_fin(float(x)) for x in self.clearance]
-            out["balance"] = [_fin(float(x)) for x in self.balance]
+            out["clearance"] = [finite_or_none(x) for x in self.clearance]
+            out["balance"] = [finite_or_none(x) for x in self.balance]
             out["force_magnitude"] = self.force_magnitude.tolist()
             out["safety_status"] = list(self.safety_status)
+            if self.positions is not None:
+                out["positions"] = self.positions.tolist()
         return out
 
 
@@ -251,6 +301,12 @@ class ReconfigurationResult:
     failed_obstacles
         The failed robots as obstacles ``Obstacle(f"robot {k}", q_k, r, failed_robot=k)``
         (for the transport stage that follows).
+    failure_record
+        The failure as a record (kind, t, robot, obstacles, message), or ``None``.
+    obstacles
+        The environment obstacles the stage ran with.
+    params
+        The parameters it ran with (formation, iapf, motion, safety), as dictionaries.
     """
 
     polygon: ConvexPolygon
@@ -276,6 +332,9 @@ class ReconfigurationResult:
     t0: float
     t_end: float
     failed_obstacles: list[Obstacle] = field(default_factory=list)
+    failure_record: Failure | None = None
+    obstacles: list[Obstacle] = field(default_factory=list)
+    params: dict[str, Any] = field(default_factory=dict)
 
     def events_of(self, kind: str, robot: int | None = None) -> list[Event]:
         """Events of one kind (optionally of one robot)."""
@@ -304,15 +363,20 @@ class ReconfigurationResult:
             "travel": {str(k): float(v) for k, v in self.travel.items()},
             "success": self.success,
             "failure": self.failure,
-            "min_clearance": _fin(self.min_clearance),
-            "min_boundary_margin": _fin(self.min_boundary_margin),
-            "min_balance_margin": _fin(self.min_balance_margin),
+            "min_clearance": finite_or_none(self.min_clearance),
+            "min_boundary_margin": finite_or_none(self.min_boundary_margin),
+            "min_balance_margin": finite_or_none(self.min_balance_margin),
             "t0": float(self.t0),
             "t_end": float(self.t_end),
             "failed_obstacles": [
                 {"label": o.label, "position": o.position.tolist(), "radius": o.radius}
                 for o in self.failed_obstacles
             ],
+            "failure_record": None
+            if self.failure_record is None
+            else self.failure_record.as_dict(),
+            "obstacles": [obstacle_dict(o) for o in self.obstacles],
+            "params": self.params,
         }
 
 
@@ -409,57 +473,173 @@ def _check_inputs(
 # -- the run -----------------------------------------------------------------------------
 
 
-@dataclass
-class _Log:
-    """Per-step buffers of one move."""
+class MoverController:
+    """One repositioning robot under the IAPF (Sec. 3.3-3.4): a ``sim.Controller``.
 
-    times: list[float] = field(default_factory=list)
-    path: list[FloatArray] = field(default_factory=list)
-    goal: list[FloatArray] = field(default_factory=list)
-    att: list[FloatArray] = field(default_factory=list)
-    rep_o: list[FloatArray] = field(default_factory=list)
-    rep_e: list[FloatArray] = field(default_factory=list)
-    total: list[FloatArray] = field(default_factory=list)
-    nominal: list[FloatArray] = field(default_factory=list)
-    command: list[FloatArray] = field(default_factory=list)
-    clearance: list[float] = field(default_factory=list)
-    boundary: list[float] = field(default_factory=list)
-    balance: list[float] = field(default_factory=list)
-    s_changed: list[bool] = field(default_factory=list)
-    s_corr: list[float] = field(default_factory=list)
-    s_time: list[float] = field(default_factory=list)
-    s_status: list[str] = field(default_factory=list)
+    The desired velocity is Eq. 3.11 (:func:`iapf.robot_forces`: attraction Eq. 3.6,
+    obstacle repulsion Eq. 3.9, edge repulsion Eq. 3.10) capped at v_max; the filter is
+    :meth:`SafetyFilter.filter_mover` with the other supports (balance cone); a trapped
+    robot picks a temporary target by the four steps of Sec. 3.4
+    (:func:`iapf.choose_temporary_target`, never one it used before). Implements
+    ``sim.escape.TargetChooser``.
 
-    def to_move(self, robot: int, start: FloatArray, target: FloatArray) -> RobotMove:
-        def arr2(x: list[FloatArray]) -> FloatArray:
-            return np.array(x, dtype=float).reshape(-1, 2)
+    Parameters
+    ----------
+    robot, row
+        The mover's thesis number and its row in the team's positions.
+    robot_ids
+        Thesis numbers of the team's rows.
+    target
+        Its spot (2,), m.
+    polygon
+        The object.
+    obstacles, labels
+        (m, 2) centres of everything it avoids (environment obstacles, then the other
+        robots) and their labels.
+    supports
+        (s, 2) the other robots under the object (failed ones included), m.
+    iapf, motion
+        Table 3.1 and the thresholds.
+    """
 
-        return RobotMove(
-            robot=robot,
-            start=start.copy(),
-            target=target.copy(),
-            times=np.array(self.times, dtype=float),
-            path=arr2(self.path),
-            goal=arr2(self.goal),
-            att=arr2(self.att),
-            rep_o=arr2(self.rep_o),
-            rep_e=arr2(self.rep_e),
-            total=arr2(self.total),
-            nominal=arr2(self.nominal),
-            command=arr2(self.command),
-            clearance=np.array(self.clearance, dtype=float),
-            boundary=np.array(self.boundary, dtype=float),
-            balance=np.array(self.balance, dtype=float),
-            safety_changed=np.array(self.s_changed, dtype=bool),
-            safety_correction=np.array(self.s_corr, dtype=float),
-            safety_qp_time=np.array(self.s_time, dtype=float),
-            safety_status=list(self.s_status),
+    def __init__(
+        self,
+        robot: int,
+        row: int,
+        robot_ids: Sequence[int],
+        target: FloatArray,
+        polygon: ConvexPolygon,
+        obstacles: FloatArray,
+        labels: Sequence[str],
+        supports: FloatArray,
+        iapf: IAPFParams,
+        motion: MotionParams,
+    ) -> None:
+        self.robot = robot
+        self.row = row
+        self.robot_ids = tuple(robot_ids)
+        self.target = np.array(target, dtype=float)
+        self.polygon = polygon
+        self.c_o = polygon.centroid
+        self.obs = obstacles
+        self.labels = list(labels)
+        self.supports = supports
+        self.iapf = iapf
+        self.motion = motion
+
+    def point(self, state: State) -> FloatArray:
+        return state.positions[self.row]
+
+    def command(self, state: State, goal: FloatArray) -> Command:
+        q = state.positions[self.row]
+        f = robot_forces(q, goal, self.polygon, self.obs, self.iapf, self.c_o)
+        return Command(f.command, f.total, {"att": f.att, "rep_o": f.rep_o, "rep_e": f.rep_e})
+
+    def filter(self, safety: Any, state: State, nominal: FloatArray) -> Any:
+        q = state.positions[self.row]
+        return safety.filter_mover(q, nominal, self.polygon, self.obs, self.supports)
+
+    def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:
+        q = state.positions[self.row]
+        logger.info("robot %d reached its target at t=%.3f s", self.robot, t)
+        return Event(
+            "reached",
+            self.robot,
+            t,
+            detail={"position": q.tolist(), "error": error, "escapes": escapes},
         )
+
+    def failure_message(self, kind: str, state: State, escapes: int, reason: str | None) -> str:
+        q = state.positions[self.row]
+        where = np.round(q, 4).tolist()
+        if kind == "time_limit":
+            d = float(np.linalg.norm(self.target - q))
+            return (
+                f"robot {self.robot} did not reach its target within motion.max_time = "
+                f"{self.motion.max_time} s (distance left {d:.4f} m)"
+            )
+        if kind == "trapped":
+            return (
+                f"robot {self.robot} trapped again at {where} after {escapes} temporary "
+                "targets (motion.max_escapes)"
+            )
+        msg = f"robot {self.robot} trapped at {where}: {reason}"
+        edge_t = float(self.polygon.boundary_distance(self.target))
+        if not self.involved(state) and edge_t < self.iapf.rho_e:
+            msg += (
+                f"; its target lies {edge_t:.4f} m from the object boundary, inside the edge "
+                f"field (rho_e = {self.iapf.rho_e} m), where Eq. 3.10 holds the robot back: "
+                "solve the formation with a boundary margin (FormationParams.margin, e.g. "
+                "the robot radius)"
+            )
+        return msg
+
+    # -- Sec. 3.4 (sim.escape.TargetChooser) ------------------------------------------------
+    def involved(self, state: State) -> tuple[str, ...]:
+        """Step 1: the obstacles whose repulsive range holds the robot, nearest first."""
+        inv = involved_obstacles(state.positions[self.row], self.obs, self.iapf.rho_o)
+        return tuple(self.labels[j] for j in inv)
+
+    def trap_detail(self, state: State, force: float, heading_temporary: bool) -> dict[str, Any]:
+        return {
+            "position": state.positions[self.row].tolist(),
+            "force": force,
+            "heading_to": "temporary" if heading_temporary else "target",
+        }
+
+    def choose(
+        self,
+        state: State,
+        real_goal: FloatArray,
+        active_goal: FloatArray,
+        used: Sequence[TemporaryTarget],
+    ) -> EscapeChoice:
+        q = state.positions[self.row]
+        choice = choose_temporary_target(
+            q,
+            real_goal,
+            self.polygon,
+            self.obs,
+            self.iapf,
+            centroid=self.c_o,
+            exclude=np.array([tt.target for tt in used]).reshape(-1, 2),
+            exclude_radius=self.motion.temp_tol,
+        )
+        if choice.target is None:
+            return EscapeChoice(None, reason=str(choice.reason))
+        by = tuple(self.labels[j] for j in choice.involved)
+        src = self.labels[int(choice.source[choice.chosen])]  # type: ignore[index]
+        info = {
+            "point": choice.target.tolist(),
+            "level": choice.level,
+            "from_obstacle": src,
+            "involved": list(by),
+            "candidates": choice.candidates.tolist(),
+            "feasible": [bool(b) for b in choice.feasible],
+        }
+        return EscapeChoice(
+            target=choice.target.copy(),
+            robot=self.robot,
+            obstacle=src,
+            source_point=choice.target.copy(),
+            involved=by,
+            rule=str(choice.level),
+            n_candidates=int(choice.candidates.shape[0]),
+            n_feasible=int(np.count_nonzero(choice.feasible)),
+            detail=info,
+            event_by=by,
+            event_detail=info,
+        )
+
+    def escaped_detail(self, state: State, temp: TemporaryTarget) -> dict[str, Any]:
+        return {"position": state.positions[self.row].tolist(), "temporary": temp.target.tolist()}
 
 
 def _move_robot(
     robot: int,
-    start: FloatArray,
+    row: int,
+    positions: FloatArray,
+    robot_ids: Sequence[int],
     target: FloatArray,
     polygon: ConvexPolygon,
     obs: FloatArray,
@@ -469,226 +649,29 @@ def _move_robot(
     motion: MotionParams,
     safety_filter: Any,
     t_start: float,
-    events: list[Event],
-) -> tuple[RobotMove, str | None]:
-    """Simulate one robot's IAPF repositioning (Sec. 3.3-3.6); return (move, failure)."""
-    c_o = polygon.centroid
-    q = start.copy()
-    goal = target.copy()
-    temp: FloatArray | None = None
-    escapes = 0
-    stall = StallDetector(motion)
-    log = _Log()
-    temps: list[dict[str, Any]] = []
-    n_max = math.ceil(motion.max_time / motion.dt)
-    hold_active = False
-    relaxed_active = False
-    failure: str | None = None
-    reached = False
-    debug = logger.isEnabledFor(logging.DEBUG)
-    step = 0
-    while True:
-        t = t_start + step * motion.dt
-        # -- measured margins at the current state (beyond the thesis) -------------------
-        if obs.shape[0]:
-            dists = np.linalg.norm(obs - q, axis=1)
-            j_near = int(np.argmin(dists))
-            clearance = float(dists[j_near])
-        else:
-            j_near, clearance = -1, math.inf
-        boundary = float(polygon.boundary_distance(q))
-        balance = support_margin(c_o, np.vstack([supports, q]))
-        # -- Sec. 3.6 conditions ---------------------------------------------------------
-        d_final = float(np.linalg.norm(target - q))
-        done = reaching_target_condition(q, target, motion.goal_tol)
-        if not done and temp is not None and reaching_target_condition(q, temp, motion.temp_tol):
-            events.append(
-                Event(
-                    "escaped", robot, t, detail={"position": q.tolist(), "temporary": temp.tolist()}
-                )
-            )
-            logger.info("robot %d reached its temporary target at t=%.3f s", robot, t)
-            temp, goal = None, target.copy()
-            stall.reset()
-        forces = robot_forces(q, goal, polygon, obs, iapf, c_o)
-        force_goal = goal.copy()
-        if not done:
-            tol = motion.temp_tol if temp is not None else motion.goal_tol
-            by_force = local_minimum_condition(forces.total, q, goal, motion, tol=tol)
-            stalled = (not by_force) and stall.update(q, goal)
-            if by_force or stalled:
-                inv = involved_obstacles(q, obs, iapf.rho_o)
-                by = tuple(obs_labels[j] for j in inv)
-                events.append(
-                    Event(
-                        "local_minimum",
-                        robot,
-                        t,
-                        by=by,
-                        detail={
-                            "position": q.tolist(),
-                            "force": float(np.linalg.norm(forces.total)),
-                            "condition": "force" if by_force else "stall",
-                            "heading_to": "temporary" if temp is not None else "target",
-                        },
-                    )
-                )
-                logger.info("robot %d trapped at %s (t=%.3f s) by %s", robot, q, t, by)
-                if escapes >= motion.max_escapes:
-                    failure = (
-                        f"robot {robot} trapped again at {np.round(q, 4).tolist()} after "
-                        f"{escapes} temporary targets (motion.max_escapes)"
-                    )
-                else:
-                    used = np.array([x["point"] for x in temps]).reshape(-1, 2)
-                    choice = choose_temporary_target(
-                        q,
-                        target,
-                        polygon,
-                        obs,
-                        iapf,
-                        centroid=c_o,
-                        exclude=used,
-                        exclude_radius=motion.temp_tol,
-                    )
-                    if choice.target is None:
-                        failure = f"robot {robot} trapped at {np.round(q, 4).tolist()}: " + str(
-                            choice.reason
-                        )
-                        edge_t = float(polygon.boundary_distance(target))
-                        if inv.size == 0 and edge_t < iapf.rho_e:
-                            failure += (
-                                f"; its target lies {edge_t:.4f} m from the object boundary, "
-                                f"inside the edge field (rho_e = {iapf.rho_e} m), where Eq. "
-                                "3.10 holds the robot back: solve the formation with a "
-                                "boundary margin (FormationParams.margin, e.g. the robot "
-                                "radius)"
-                            )
-                    else:
-                        temp = choice.target
-                        goal = temp.copy()
-                        escapes += 1
-                        stall.reset()
-                        src = obs_labels[int(choice.source[choice.chosen])]  # type: ignore[index]
-                        info = {
-                            "t": t,
-                            "point": temp.tolist(),
-                            "level": choice.level,
-                            "from_obstacle": src,
-                            "involved": list(by),
-                            "candidates": choice.candidates.tolist(),
-                            "feasible": [bool(b) for b in choice.feasible],
-                        }
-                        temps.append(info)
-                        events.append(
-                            Event(
-                                "temporary_target",
-                                robot,
-                                t,
-                                by=by,
-                                detail={k: v for k, v in info.items() if k != "t"},
-                            )
-                        )
-                        # The new goal acts from the next step on: this sample keeps the
-                        # trapped forces (|F| ~ 0, point b of Fig. 3.9) and their command.
-        nominal = forces.command
-        command = nominal
-        s_changed, s_corr, s_time, s_status = False, 0.0, 0.0, "off"
-        if safety_filter is not None and not done and failure is None:
-            res = safety_filter.filter_mover(q, nominal, polygon, obs, supports)
-            command = np.asarray(res.command, dtype=float)
-            s_changed, s_corr, s_time, s_status = (
-                bool(res.changed),
-                float(res.correction),
-                float(res.qp_time),
-                str(res.status),
-            )
-            if res.status == "hold" and not hold_active:
-                events.append(Event("safety_hold", robot, t, detail={"reason": res.reason or ""}))
-            if res.status == "relaxed" and not relaxed_active:
-                events.append(
-                    Event("safety_relaxed", robot, t, detail={"reason": res.reason or ""})
-                )
-            hold_active = res.status == "hold"
-            relaxed_active = res.status == "relaxed"
-        if done:
-            command = np.zeros(2)
-        # -- record ----------------------------------------------------------------------
-        log.times.append(t)
-        log.path.append(q.copy())
-        log.goal.append(force_goal)
-        log.att.append(forces.att)
-        log.rep_o.append(forces.rep_o)
-        log.rep_e.append(forces.rep_e)
-        log.total.append(forces.total)
-        log.nominal.append(nominal)
-        log.command.append(command)
-        log.clearance.append(clearance)
-        log.boundary.append(boundary)
-        log.balance.append(balance)
-        log.s_changed.append(s_changed)
-        log.s_corr.append(s_corr)
-        log.s_time.append(s_time)
-        log.s_status.append(s_status)
-        if debug:
-            logger.debug(
-                "robot %d t=%.4f q=%s |F|=%.4f filter=%s changed=%s corr=%.3g qp=%.3g s "
-                "clearance=%.4f boundary=%.4f balance=%.4f",
-                robot,
-                t,
-                np.round(q, 5).tolist(),
-                forces.magnitude,
-                s_status,
-                s_changed,
-                s_corr,
-                s_time,
-                clearance,
-                boundary,
-                balance,
-            )
-        # -- invariants ------------------------------------------------------------------
-        if failure is None:
-            if clearance < iapf.rho_c - _CHECK_TOL:
-                failure = (
-                    f"robot {robot} collided with {obs_labels[j_near]} at t={t:.3f} s: centre "
-                    f"distance {clearance:.4f} m < rho_c = {iapf.rho_c} m"
-                )
-            elif boundary < -_CHECK_TOL:
-                failure = (
-                    f"robot {robot} left the object at t={t:.3f} s ({-boundary:.4f} m beyond "
-                    "the boundary)"
-                )
-            elif balance < -_CHECK_TOL:
-                failure = (
-                    f"the object tipped at t={t:.3f} s while robot {robot} moved: its centroid "
-                    f"lies {-balance:.4f} m outside the support polygon"
-                )
-        if failure is not None:
-            break
-        if done:
-            reached = True
-            events.append(
-                Event(
-                    "reached",
-                    robot,
-                    t,
-                    detail={"position": q.tolist(), "error": d_final, "escapes": escapes},
-                )
-            )
-            logger.info("robot %d reached its target at t=%.3f s", robot, t)
-            break
-        if step >= n_max:
-            failure = (
-                f"robot {robot} did not reach its target within motion.max_time = "
-                f"{motion.max_time} s (distance left {d_final:.4f} m)"
-            )
-            break
-        q = q + motion.dt * command
-        step += 1
-    move = log.to_move(robot, start, target)
-    move.temporary_targets = temps
-    move.reached = reached
-    return move, failure
+) -> RobotMove:
+    """Simulate one robot's IAPF repositioning (Sec. 3.3-3.6) on the kernel."""
+    ctrl = MoverController(
+        robot, row, robot_ids, target, polygon, obs, obs_labels, supports, iapf, motion
+    )
+    rows = [row]
+    monitors = (
+        Clearance(obs, obs_labels, rows, robot_ids, iapf.rho_c, tol=_CHECK_TOL),
+        Boundary(polygon, rows, robot_ids, tol=_CHECK_TOL),
+        Balance(supports, rows, robot_ids, tol=_CHECK_TOL),
+    )
+    traj = simulate(
+        ctrl,
+        MoverState(positions, row, polygon.centroid),
+        motion,
+        target,
+        safety=safety_filter,
+        monitors=monitors,
+        escape=EscapePolicy(ctrl, target, motion, stall="progress"),
+        t0=t_start,
+        rules=StepRules(checks="after", new_target_acts="next", step_limit="ceil"),
+    )
+    return RobotMove.from_trajectory(traj, row, positions[row], target)
 
 
 def reconfigure(
@@ -893,8 +876,7 @@ def reconfigure(
 
     env_pos = np.array([o.position for o in env], dtype=float).reshape(-1, 2)
     moves: dict[int, RobotMove] = {}
-    failure: str | None = None
-    culprit: int = survivors[0]
+    record: Failure | None = None
     min_clear = _initial_clearance(q, ids, survivors, env_pos)
     min_bound = float(np.min(polygon.boundary_distance(q)))
     min_bal = hull_margin(c_o, q)
@@ -928,9 +910,11 @@ def reconfigure(
             continue
         obs = np.vstack([env_pos, others])
         obs_labels = [o.label for o in env] + other_labels
-        move, why = _move_robot(
+        move = _move_robot(
             robot,
-            q[i].copy(),
+            i,
+            q,
+            ids,
             tgt[robot],
             polygon,
             obs,
@@ -940,27 +924,28 @@ def reconfigure(
             motion,
             safety_filter,
             t,
-            events,
         )
+        events.extend(move.trajectory.events)  # type: ignore[union-attr]
         moves[robot] = move
         q[i] = move.path[-1]
         min_clear = min(min_clear, float(np.min(move.clearance)))
         min_bound = min(min_bound, float(np.min(move.boundary)))
         min_bal = min(min_bal, float(np.min(move.balance)))
         t = move.t_end
-        if why is not None:
-            failure, culprit = why, robot
+        if move.failure_record is not None:
+            record = move.failure_record
             break
         rq.moved(robot)
-    if failure is None and not rq.finished:
+    if record is None and not rq.finished:
         blocked = rq.blocked()
-        failure = "no waiting robot can reposition (Sec. 3.6): " + "; ".join(
+        message = "no waiting robot can reposition (Sec. 3.6): " + "; ".join(
             f"robot {r}: {why}" for r, why in blocked.items()
         )
-        culprit = next(iter(blocked), rq.pending[0])
-    if failure is not None:
-        events.append(Event("failure", culprit, t, detail={"reason": failure}))
-        logger.warning("reconfiguration failed: %s", failure)
+        record = Failure("queue_stuck", t, next(iter(blocked), rq.pending[0]), (), message)
+        events.append(record.event())
+    if record is not None:
+        logger.warning("reconfiguration failed: %s", record.message)
+    failure = None if record is None else record.message
     travel = {k: (moves[k].travel if k in moves else 0.0) for k in survivors}
     return ReconfigurationResult(
         polygon=polygon,
@@ -986,6 +971,14 @@ def reconfigure(
         t0=float(t0),
         t_end=t,
         failed_obstacles=failed_obs,
+        failure_record=record,
+        obstacles=list(env),
+        params={
+            "formation": formation.as_dict(),
+            "iapf": iapf.as_dict(),
+            "motion": motion.as_dict(),
+            "safety": None if safety is None else safety.as_dict(),
+        },
     )
 
 

@@ -28,21 +28,26 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .events import Event
+from .events import Event, Failure
 from .exceptions import InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin, obstacle_array
-from .iapf import candidate_targets, local_minimum_condition, transport_forces
+from .iapf import candidate_targets, transport_forces
 from .params import IAPFParams, MotionParams, SafetyParams
+from .sim.escape import EscapeChoice, EscapePolicy
+from .sim.loop import Command, RigidBodyState, State, StepRules, simulate
+from .sim.monitors import Clearance
+from .sim.trajectory import RunStatus, TemporaryTarget, Trajectory
+from .util import check_obstacles, check_robot_ids, check_time, check_type, jsonable, obstacle_dict
 
 __all__ = [
+    "RigidBodyController",
     "TransportCandidate",
     "TransportEscape",
     "TransportResult",
@@ -314,67 +319,9 @@ def mrs_temporary_target(
 # ---------------------------------------------------------------------------------------
 # The transport leg
 # ---------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class TransportEscape:
-    """A temporary target the MRS took during a leg (Sec. 4.2).
-
-    Attributes
-    ----------
-    t
-        Mission time at which it was chosen, s.
-    centroid
-        The temporary target of the object's centroid (2,), m.
-    robot, obstacle, point
-        The robot, the involved obstacle and P (Eq. 3.12) it came from.
-    rule
-        How it was chosen (:data:`SelectionRule`).
-    involved
-        Labels of the involved obstacles at the local minimum.
-    n_candidates, n_feasible
-        How many candidates steps 2 and 3 produced.
-    reached_t
-        Mission time the reaching-temporary-target condition held, or ``None``.
-    """
-
-    t: float
-    centroid: FloatArray
-    robot: int
-    obstacle: str
-    point: FloatArray
-    rule: str
-    involved: tuple[str, ...]
-    n_candidates: int
-    n_feasible: int
-    reached_t: float | None = None
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-able form."""
-        return {
-            "t": float(self.t),
-            "centroid": [float(x) for x in self.centroid],
-            "robot": self.robot,
-            "obstacle": self.obstacle,
-            "point": [float(x) for x in self.point],
-            "rule": self.rule,
-            "involved": list(self.involved),
-            "n_candidates": self.n_candidates,
-            "n_feasible": self.n_feasible,
-            "reached_t": None if self.reached_t is None else float(self.reached_t),
-        }
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+#: The temporary-target record of a leg (one record for both stages since issue 11):
+#: ``centroid`` is the centroid's temporary target, ``point`` P of Eq. 3.12.
+TransportEscape = TemporaryTarget
 
 
 @dataclass
@@ -456,8 +403,8 @@ class TransportResult:
     goal: FloatArray
     clearance: FloatArray
     events: list[Event]
-    temporary_targets: list[TransportEscape]
-    status: Literal["reached", "stopped", "failed"]
+    temporary_targets: list[TemporaryTarget]
+    status: RunStatus
     failure: str | None
     min_clearance: float
     entered: dict[int, dict[str, float]]
@@ -470,6 +417,61 @@ class TransportResult:
     safety_qp_time: FloatArray | None = None
     safety_status: list[str] | None = None
     params: dict[str, Any] = field(default_factory=dict)
+    obstacles: list[Obstacle] = field(default_factory=list)
+    failure_record: Failure | None = None
+    trajectory: Trajectory | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_trajectory(
+        cls,
+        traj: Trajectory,
+        *,
+        polygon0: ConvexPolygon,
+        real_goal: FloatArray,
+        obstacles: Sequence[Obstacle],
+        keep: float,
+        rho_o: float,
+        params: dict[str, Any],
+    ) -> TransportResult:
+        """The leg's record, from the kernel's :class:`~mrs_convex.sim.Trajectory`."""
+        n = len(traj.robot_ids)
+        clearance = traj.values["clearance"]
+        filtered = traj.filtered
+        status = list(traj.safety_status)
+        if filtered:  # the leg's last row is not filtered
+            status = ["none" if x == "off" else x for x in status]
+        return cls(
+            robot_ids=traj.robot_ids,
+            t=traj.t,
+            centroid=traj.centroid,
+            robots=traj.positions,
+            att=traj.forces["att"],
+            rep=traj.forces["rep"].reshape(-1, n, 2),
+            total=traj.total,
+            command=traj.command,
+            magnitude=traj.magnitude,
+            speed=np.linalg.norm(traj.command, axis=1),
+            goal=traj.goal,
+            clearance=clearance,
+            events=traj.events,
+            temporary_targets=traj.temporary_targets,
+            status=traj.status,
+            failure=None if traj.failure is None else traj.failure.message,
+            min_clearance=float(np.min(clearance)),
+            entered=_entered(traj, obstacles, rho_o),
+            real_goal=np.array(real_goal, dtype=float),
+            polygon0=polygon0,
+            escapes=traj.escapes,
+            clearance_margin=clearance - keep,
+            safety_changed=traj.safety_changed if filtered else None,
+            safety_correction=traj.safety_correction if filtered else None,
+            safety_qp_time=traj.safety_qp_time if filtered else None,
+            safety_status=status if filtered else None,
+            params=params,
+            obstacles=list(obstacles),
+            failure_record=traj.failure,
+            trajectory=traj,
+        )
 
     @property
     def success(self) -> bool:
@@ -526,6 +528,10 @@ class TransportResult:
             "events": [e.as_dict() for e in self.events],
             "temporary_targets": [tt.as_dict() for tt in self.temporary_targets],
             "params": self.params,
+            "obstacles": [obstacle_dict(o) for o in self.obstacles],
+            "failure_record": None
+            if self.failure_record is None
+            else self.failure_record.as_dict(),
         }
         for name in (
             "t",
@@ -546,75 +552,31 @@ class TransportResult:
             "safety_status",
         ):
             out[name] = getattr(self, name)
-        return _jsonable(out)
+        return jsonable(out)
 
 
-class _Stall:
-    """Second form of the local-minimum condition: no net progress over a window.
-
-    Over the last ``stall_time`` the centroid is stalled when the mean of its positions
-    in the second half of the window lies less than ``stall_dist / 2`` from the mean of
-    the first half. For a uniform motion that is "moved less than ``stall_dist`` in
-    ``stall_time``" (MotionParams), and averaging makes it blind to a chattering
-    oscillation of the explicit Euler step in a steep repulsive field.
-    """
-
-    def __init__(self, motion: MotionParams) -> None:
-        self.half = max(1, round(0.5 * motion.stall_time / motion.dt))
-        self.limit = 0.5 * motion.stall_dist
-        self.window: deque[FloatArray] = deque(maxlen=2 * self.half)
-
-    def reset(self) -> None:
-        self.window.clear()
-
-    def push(self, c: FloatArray) -> bool:
-        self.window.append(c.copy())
-        if len(self.window) < 2 * self.half:
-            return False
-        w = np.asarray(self.window)
-        shift = w[self.half :].mean(axis=0) - w[: self.half].mean(axis=0)
-        return float(np.linalg.norm(shift)) < self.limit
-
-
-def _validate_ids(robot_ids: Sequence[int] | None, n: int) -> tuple[int, ...]:
-    if robot_ids is None:
-        return tuple(range(1, n + 1))
-    try:
-        ids = list(robot_ids)
-    except TypeError as exc:
-        raise InvalidInputError(f"robot_ids must be a sequence of ints, got {robot_ids!r}") from exc
-    if len(ids) != n:
-        raise InvalidInputError(f"robot_ids has {len(ids)} entries for {n} robots: {ids}")
-    for i in ids:
-        if isinstance(i, bool) or not isinstance(i, int | np.integer) or i < 1:
-            raise InvalidInputError(
-                f"robot_ids must be thesis numbers (ints >= 1), got {i!r} in {ids}"
-            )
-    if len(set(ids)) != n:
-        raise InvalidInputError(f"robot_ids must be distinct, got {ids}")
-    return tuple(int(i) for i in ids)
-
-
-def _validate_obstacles(obstacles: Sequence[Obstacle]) -> list[Obstacle]:
-    try:
-        obs = list(obstacles)
-    except TypeError as exc:
-        raise InvalidInputError(
-            f"obstacles must be a sequence of geometry.Obstacle, got {obstacles!r}"
-        ) from exc
-    for k, o in enumerate(obs):
-        if not isinstance(o, Obstacle):
-            raise InvalidInputError(f"obstacles[{k}] must be a geometry.Obstacle, got {o!r}")
-    labels = [o.label for o in obs]
-    dup = sorted({lab for lab in labels if labels.count(lab) > 1})
-    if dup:
-        raise InvalidInputError(f"obstacle labels must be unique; repeated: {dup}")
-    return obs
-
-
-def _check_type(value: Any, cls: type, name: str) -> None:
-    if not isinstance(value, cls):
-        raise InvalidInputError(f"{name} must be a {cls.__name__} or None, got {value!r}")
+def _entered(
+    traj: Trajectory, obstacles: Sequence[Obstacle], rho_o: float
+) -> dict[int, dict[str, float]]:
+    """Per robot: obstacle label -> first time it was within rho_o (from the positions)."""
+    out: dict[int, dict[str, float]] = {i: {} for i in traj.robot_ids}
+    xy = obstacle_array(list(obstacles))
+    if not xy.shape[0] or not traj.steps:
+        return out
+    first = np.full((len(traj.robot_ids), xy.shape[0]), -1, dtype=np.intp)
+    chunk = 4096
+    for k0 in range(0, traj.steps, chunk):
+        q = traj.positions[k0 : k0 + chunk]  # (T', n, 2)
+        d = np.linalg.norm(q[:, :, None, :] - xy[None, None, :, :], axis=-1)  # (T', n, m)
+        inside = d <= rho_o
+        hit = np.any(inside, axis=0) & (first < 0)
+        if np.any(hit):
+            k_first = np.argmax(inside, axis=0) + k0
+            first[hit] = k_first[hit]
+    labels = [o.label for o in obstacles]
+    for i, j in zip(*np.nonzero(first >= 0), strict=True):
+        out[traj.robot_ids[i]][labels[j]] = float(traj.t[first[i, j]])
+    return out
 
 
 def transport(
@@ -701,26 +663,16 @@ def transport(
             f"robots: at least 3 healthy robots are needed to balance the object "
             f"(Sec. 4.1, n - m >= 3), got {n}"
         )
-    ids = _validate_ids(robot_ids, n)
+    ids = check_robot_ids(robot_ids, n)
     c_goal = as_point(goal, "goal")
-    obs = _validate_obstacles(obstacles)
+    obs = check_obstacles(obstacles)
     iapf = IAPFParams.transport() if iapf is None else iapf
     motion = MotionParams() if motion is None else motion
-    _check_type(iapf, IAPFParams, "iapf")
-    _check_type(motion, MotionParams, "motion")
-    if safety is not None:
-        _check_type(safety, SafetyParams, "safety")
-    if isinstance(t0, bool) or not isinstance(t0, int | float) or not math.isfinite(t0):
-        raise InvalidInputError(f"t0 must be a finite number, got {t0!r}")
-    if t_stop is not None and (
-        isinstance(t_stop, bool)
-        or not isinstance(t_stop, int | float)
-        or not math.isfinite(t_stop)
-        or t_stop < t0
-    ):
-        raise InvalidInputError(
-            f"t_stop must be None or a finite time >= t0 ({t0}), got {t_stop!r}"
-        )
+    check_type(iapf, IAPFParams, "iapf")
+    check_type(motion, MotionParams, "motion")
+    check_type(safety, SafetyParams, "safety")
+    t0 = check_time(t0, "t0")  # type: ignore[assignment]
+    t_stop = check_time(t_stop, "t_stop", minimum=t0, optional=True)
 
     inside = polygon.contains(q0)
     if not np.all(inside):
@@ -760,255 +712,29 @@ def transport(
         filt = SafetyFilter(safety, iapf, motion.dt)
     keep = iapf.rho_c if safety is None or safety.clearance is None else safety.clearance
 
-    dt = motion.dt
-    offsets = q0 - c0  # the formation, rigid
-    c = c0.copy()
-    active = c_goal.copy()
-    temp: TransportEscape | None = None
-    stall = _Stall(motion)
-    events: list[Event] = []
-    temps: list[TransportEscape] = []
-    entered: dict[int, dict[str, float]] = {i: {} for i in ids}
-    rec: dict[str, list[Any]] = {
-        k: []
-        for k in (
-            "t",
-            "c",
-            "q",
-            "att",
-            "rep",
-            "total",
-            "cmd",
-            "goal",
-            "clear",
-            "s_changed",
-            "s_corr",
-            "s_time",
-            "s_status",
-        )
-    }
-    status: Literal["reached", "stopped", "failed"] | None = None
-    failure: str | None = None
-    escapes = 0
-    prev_safety = "ok"
-    k = 0
-    max_steps = math.ceil(motion.max_time / dt - 1e-9)
-
-    def fail(t: float, reason: str, by: tuple[str, ...] = ()) -> None:
-        nonlocal status, failure
-        status, failure = "failed", reason
-        events.append(Event("failure", "mrs", t, by, {"reason": reason}))
-        logger.warning("transport failed at t=%.3f s: %s", t, reason)
-
-    while True:
-        t = t0 + k * dt
-        q = c + offsets
-        f = transport_forces(c, active, q, xy, iapf)
-        if xy.shape[0]:
-            dist = np.linalg.norm(q[:, None, :] - xy[None, :, :], axis=-1)
-            clear = float(np.min(dist))
-            for i, j in zip(*np.nonzero(dist <= iapf.rho_o), strict=True):
-                entered[ids[i]].setdefault(labels[j], t)
-        else:
-            dist = np.zeros((n, 0))
-            clear = math.inf
-        to_goal = float(np.linalg.norm(c_goal - c))
-        cmd = f.command
-        s_res = None
-
-        # Conditions (Sec. 3.6 applied to the MRS).
-        if to_goal < motion.goal_tol:
-            status = "reached"
-            events.append(
-                Event("goal_reached", "mrs", t, (), {"centroid": c.tolist(), "error": to_goal})
-            )
-            cmd = np.zeros(2)
-        elif temp is not None and float(np.linalg.norm(active - c)) < motion.temp_tol:
-            temp = replace(temp, reached_t=t)
-            temps[-1] = temp
-            events.append(
-                Event(
-                    "escaped",
-                    "mrs",
-                    t,
-                    temp.involved,
-                    {"temporary_target": temp.centroid.tolist(), "centroid": c.tolist()},
-                )
-            )
-            logger.info("transport: temporary target reached at t=%.3f s", t)
-            temp, active = None, c_goal.copy()
-            stall.reset()
-            f = transport_forces(c, active, q, xy, iapf)
-            cmd = f.command
-        if status is None and xy.shape[0] and clear < iapf.rho_c - _COLLISION_TOL:
-            i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
-            fail(
-                t,
-                f"collision: robot {ids[i]} is {clear:.4g} m from obstacle {labels[j]!r} "
-                f"(collision range rho_c = {iapf.rho_c} m)",
-                (labels[j],),
-            )
-        if status is None:
-            stalled = stall.push(c)
-            weak = local_minimum_condition(f.total, c, c_goal, motion)
-            if weak or stalled:
-                choice = mrs_temporary_target(
-                    c,
-                    c_goal,
-                    q,
-                    obs,
-                    iapf,
-                    active_goal=active,
-                    robot_ids=ids,
-                    min_move=motion.temp_tol,
-                )
-                events.append(
-                    Event(
-                        "local_minimum",
-                        "mrs",
-                        t,
-                        choice.involved,
-                        {
-                            "condition": "force" if weak else "stall",
-                            "force": f.magnitude,
-                            "centroid": c.tolist(),
-                            "robots_in_fields": {
-                                str(r): list(v) for r, v in choice.in_fields.items()
-                            },
-                        },
-                    )
-                )
-                logger.info(
-                    "transport: local minimum at t=%.3f s (|F| = %.3g), involved %s",
-                    t,
-                    f.magnitude,
-                    choice.involved,
-                )
-                if choice.best is None:
-                    fail(t, "trapped with no robot inside any repulsive range (nothing to escape)")
-                elif escapes >= motion.max_escapes:
-                    fail(
-                        t,
-                        f"trapped: local minimum after {escapes} temporary targets "
-                        f"(max_escapes = {motion.max_escapes})",
-                        choice.involved,
-                    )
-                else:
-                    b = choice.best
-                    escapes += 1
-                    temp = TransportEscape(
-                        t=t,
-                        centroid=b.centroid.copy(),
-                        robot=b.robot,
-                        obstacle=b.obstacle,
-                        point=b.point.copy(),
-                        rule=choice.rule or "",
-                        involved=choice.involved,
-                        n_candidates=len(choice.candidates),
-                        n_feasible=choice.n_feasible,
-                    )
-                    temps.append(temp)
-                    active = b.centroid.copy()
-                    stall.reset()
-                    events.append(
-                        Event(
-                            "temporary_target",
-                            "mrs",
-                            t,
-                            (b.obstacle,),
-                            {
-                                "centroid_target": b.centroid.tolist(),
-                                "robot": b.robot,
-                                "obstacle": b.obstacle,
-                                "point": b.point.tolist(),
-                                "angle_deg": math.degrees(b.angle),
-                                "rule": choice.rule,
-                                "candidates": len(choice.candidates),
-                                "feasible": choice.n_feasible,
-                            },
-                        )
-                    )
-                    if choice.rule != "acute":
-                        logger.warning(
-                            "transport: temporary target chosen by fallback rule %r", choice.rule
-                        )
-                    f = transport_forces(c, active, q, xy, iapf)
-                    cmd = f.command
-        if status is None and t_stop is not None and t >= t_stop - 1e-12:
-            status = "stopped"
-            cmd = np.zeros(2)
-        if status is None and k >= max_steps:
-            fail(t, f"time limit: the goal was not reached in max_time = {motion.max_time} s")
-        if status is not None:
-            cmd = np.zeros(2)  # the leg ends here: nothing is integrated
-        if status is None and filt is not None:
-            s_res = filt.filter_transport(q, cmd, xy)
-            cmd = np.asarray(s_res.command, dtype=float)
-            if s_res.status != "ok" and s_res.status != prev_safety:
-                kind = "safety_hold" if s_res.status == "hold" else "safety_relaxed"
-                events.append(Event(kind, "mrs", t, (), {"reason": s_res.reason}))
-                logger.info("transport: safety %s at t=%.3f s: %s", s_res.status, t, s_res.reason)
-            if s_res.changed:
-                logger.debug(
-                    "transport: safety changed the command at t=%.3f s by %.3g m/s "
-                    "(QP %.2g s, clearance margin %.3g m)",
-                    t,
-                    s_res.correction,
-                    s_res.qp_time,
-                    clear - keep,
-                )
-            prev_safety = s_res.status
-
-        rec["t"].append(t)
-        rec["c"].append(c.copy())
-        rec["q"].append(q)
-        rec["att"].append(f.att)
-        rec["rep"].append(f.rep)
-        rec["total"].append(f.total)
-        rec["cmd"].append(np.asarray(cmd, dtype=float).copy())
-        rec["goal"].append(active.copy())
-        rec["clear"].append(clear)
-        if filt is not None:
-            rec["s_changed"].append(bool(s_res.changed) if s_res is not None else False)
-            rec["s_corr"].append(float(s_res.correction) if s_res is not None else 0.0)
-            rec["s_time"].append(float(s_res.qp_time) if s_res is not None else 0.0)
-            rec["s_status"].append(str(s_res.status) if s_res is not None else "none")
-        if status is not None:
-            break
-        c = c + cmd * dt  # explicit Euler; the robots and the object translate together
-        k += 1
-
-    arr_t = np.asarray(rec["t"], dtype=float)
-    total = np.asarray(rec["total"], dtype=float)
-    command = np.asarray(rec["cmd"], dtype=float)
-    clearance = np.asarray(rec["clear"], dtype=float)
-    result = TransportResult(
-        robot_ids=ids,
-        t=arr_t,
-        centroid=np.asarray(rec["c"], dtype=float),
-        robots=np.asarray(rec["q"], dtype=float),
-        att=np.asarray(rec["att"], dtype=float),
-        rep=np.asarray(rec["rep"], dtype=float).reshape(-1, n, 2),
-        total=total,
-        command=command,
-        magnitude=np.linalg.norm(total, axis=1),
-        speed=np.linalg.norm(command, axis=1),
-        goal=np.asarray(rec["goal"], dtype=float),
-        clearance=clearance,
-        events=events,
-        temporary_targets=temps,
-        status=status,
-        failure=failure,
-        min_clearance=float(np.min(clearance)),
-        entered=entered,
-        real_goal=c_goal,
+    ctrl = RigidBodyController(ids, obs, iapf, motion)
+    # Boundary and balance are invariant under the rigid translation of Sec. 4.1: only the
+    # clearance is monitored (the mission measures the others at the start).
+    clearance_monitor = Clearance(xy, labels, range(n), ids, iapf.rho_c, tol=_COLLISION_TOL)
+    traj = simulate(
+        ctrl,
+        RigidBodyState(q0, c0),
+        motion,
+        c_goal,
+        safety=filt,
+        monitors=(clearance_monitor,),
+        escape=EscapePolicy(ctrl, c_goal, motion, stall="displacement"),
+        t0=float(t0),
+        t_stop=t_stop,
+        rules=StepRules(checks="before", new_target_acts="now", step_limit="ceil-eps"),
+    )
+    result = TransportResult.from_trajectory(
+        traj,
         polygon0=polygon,
-        escapes=escapes,
-        clearance_margin=clearance - keep,
-        safety_changed=np.asarray(rec["s_changed"], dtype=bool) if filt is not None else None,
-        safety_correction=np.asarray(rec["s_corr"], dtype=float) if filt is not None else None,
-        safety_qp_time=np.asarray(rec["s_time"], dtype=float) if filt is not None else None,
-        safety_status=list(rec["s_status"]) if filt is not None else None,
+        real_goal=c_goal,
+        obstacles=obs,
+        keep=keep,
+        rho_o=iapf.rho_o,
         params={
             "iapf": iapf.as_dict(),
             "motion": motion.as_dict(),
@@ -1017,9 +743,130 @@ def transport(
     )
     logger.info(
         "transport: %s after %.3f s, %d escape(s), min clearance %.3f m",
-        status,
+        result.status,
         result.duration,
-        escapes,
+        result.escapes,
         result.min_clearance,
     )
     return result
+
+
+class RigidBodyController:
+    """The MRS as one rigid body (Sec. 4.1): one common velocity, the Sec. 4.2 escape.
+
+    The desired velocity is F_object of Eq. 4.3 (:func:`iapf.transport_forces`) capped at
+    v_max; the filter is :meth:`SafetyFilter.filter_transport`; a temporary target is
+    chosen by :func:`mrs_temporary_target`. Implements ``sim.Controller`` and
+    ``sim.escape.TargetChooser``.
+    """
+
+    robot = "mrs"
+
+    def __init__(
+        self,
+        robot_ids: Sequence[int],
+        obstacles: Sequence[Obstacle],
+        iapf: IAPFParams,
+        motion: MotionParams,
+    ) -> None:
+        self.robot_ids = tuple(robot_ids)
+        self.obstacles = list(obstacles)
+        self.labels = [o.label for o in self.obstacles]
+        self.xy = obstacle_array(self.obstacles)
+        self.iapf = iapf
+        self.motion = motion
+
+    def point(self, state: State) -> FloatArray:
+        return state.centroid
+
+    def command(self, state: State, goal: FloatArray) -> Command:
+        f = transport_forces(state.centroid, goal, state.positions, self.xy, self.iapf)
+        return Command(f.command, f.total, {"att": f.att, "rep": f.rep})
+
+    def filter(self, safety: Any, state: State, nominal: FloatArray) -> Any:
+        return safety.filter_transport(state.positions, nominal, self.xy)
+
+    def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:
+        return Event(
+            "goal_reached", "mrs", t, (), {"centroid": state.centroid.tolist(), "error": error}
+        )
+
+    def failure_message(self, kind: str, state: State, escapes: int, reason: str | None) -> str:
+        if kind == "time_limit":
+            return f"time limit: the goal was not reached in max_time = {self.motion.max_time} s"
+        if kind == "trapped":
+            return (
+                f"trapped: local minimum after {escapes} temporary targets "
+                f"(max_escapes = {self.motion.max_escapes})"
+            )
+        return "trapped with no robot inside any repulsive range (nothing to escape)"
+
+    # -- Sec. 4.2 (sim.escape.TargetChooser) ------------------------------------------------
+    def _in_range(self, state: State) -> NDArray[np.bool_]:
+        if not self.xy.shape[0]:
+            return np.zeros((state.positions.shape[0], 0), dtype=bool)
+        q = state.positions
+        dist = np.linalg.norm(q[:, None, :] - self.xy[None, :, :], axis=-1)
+        return dist <= self.iapf.rho_o
+
+    def involved(self, state: State) -> tuple[str, ...]:
+        """Step 1: the obstacles with some robot inside their repulsive range rho_o."""
+        hit = np.any(self._in_range(state), axis=0)
+        return tuple(self.labels[j] for j in np.flatnonzero(hit))
+
+    def trap_detail(self, state: State, force: float, heading_temporary: bool) -> dict[str, Any]:
+        inr = self._in_range(state)
+        fields = {
+            str(self.robot_ids[i]): [self.labels[j] for j in np.flatnonzero(inr[i])]
+            for i in range(inr.shape[0])
+            if np.any(inr[i])
+        }
+        return {"force": force, "centroid": state.centroid.tolist(), "robots_in_fields": fields}
+
+    def choose(
+        self,
+        state: State,
+        real_goal: FloatArray,
+        active_goal: FloatArray,
+        used: Sequence[TemporaryTarget],
+    ) -> EscapeChoice:
+        choice = mrs_temporary_target(
+            state.centroid,
+            real_goal,
+            state.positions,
+            self.obstacles,
+            self.iapf,
+            active_goal=active_goal,
+            robot_ids=self.robot_ids,
+            min_move=self.motion.temp_tol,
+        )
+        b = choice.best
+        if b is None:
+            return EscapeChoice(None, reason="no robot inside any repulsive range")
+        if choice.rule != "acute":
+            logger.warning("transport: temporary target chosen by fallback rule %r", choice.rule)
+        return EscapeChoice(
+            target=b.centroid.copy(),
+            robot=b.robot,
+            obstacle=b.obstacle,
+            source_point=b.point.copy(),
+            involved=choice.involved,
+            rule=choice.rule or "",
+            n_candidates=len(choice.candidates),
+            n_feasible=choice.n_feasible,
+            detail={"centroid": b.centroid.tolist()},
+            event_by=(b.obstacle,),
+            event_detail={
+                "centroid_target": b.centroid.tolist(),
+                "robot": b.robot,
+                "obstacle": b.obstacle,
+                "point": b.point.tolist(),
+                "angle_deg": math.degrees(b.angle),
+                "rule": choice.rule,
+                "candidates": len(choice.candidates),
+                "feasible": choice.n_feasible,
+            },
+        )
+
+    def escaped_detail(self, state: State, temp: TemporaryTarget) -> dict[str, Any]:
+        return {"temporary_target": temp.target.tolist(), "centroid": state.centroid.tolist()}

@@ -1078,7 +1078,9 @@ def fig_3_8(ctx: Context) -> FigureResult:
         scenario="fig_3_8.toml",
         metrics={
             "targets": {k: v for k, v in res.targets.items()},
-            "temporary_targets": {k: mv.temporary_targets for k, mv in res.moves.items()},
+            "temporary_targets": {
+                k: [tt.as_dict() for tt in mv.temporary_targets] for k, mv in res.moves.items()
+            },
             "min_clearance": res.min_clearance,
             "min_boundary_margin": res.min_boundary_margin,
             "min_balance_margin": res.min_balance_margin,
@@ -1148,7 +1150,7 @@ def _escape_checks(checks: Checks, run: Any, robot: int, pts: dict[str, Any]) ->
         f"|F|_b = {b:.4f} m/s < force_tol = {tol} at t = {mv.times[pts['b']]:.3f} s "
         f"(trapped by {', '.join(pts['lm'].by)})",
     )
-    tt_point = np.asarray(mv.temporary_targets[0]["point"]) if mv.temporary_targets else None
+    tt_point = np.asarray(mv.temporary_targets[0].target) if mv.temporary_targets else None
     on_temp = tt_point is not None and bool(np.allclose(mv.goal[pts["c"]], tt_point))
     checks.add(
         "c_jump_on_temporary_target",
@@ -1370,7 +1372,9 @@ def fig_3_11(ctx: Context) -> FigureResult:
         scenario="fig_3_11.toml",
         metrics={
             "targets": {k: v for k, v in res.targets.items()},
-            "temporary_targets": {k: mv.temporary_targets for k, mv in res.moves.items()},
+            "temporary_targets": {
+                k: [tt.as_dict() for tt in mv.temporary_targets] for k, mv in res.moves.items()
+            },
             "min_boundary_margin": res.min_boundary_margin,
             "min_balance_margin": res.min_balance_margin,
         },

@@ -644,7 +644,7 @@ def _draw_reconfiguration(ax: Any, plotting: Any, run: Any, rec: Any, rho_o: flo
     plotting.draw_failed_robots(ax, fpos, list(rec.failed), r=r, size=9, label=None)
     paths = {k: mv.path for k, mv in rec.moves.items()}
     plotting.draw_trajectories(ax, paths, lw=1.1)
-    temps = [tt["point"] for mv in rec.moves.values() for tt in mv.temporary_targets]
+    temps = [tt.target for mv in rec.moves.values() for tt in mv.temporary_targets]
     plotting.draw_temporary_targets(ax, np.array(temps).reshape(-1, 2), None, label=None, size=9)
     surv = list(rec.survivors)
     start = np.array([rec.start_positions[rec.robot_ids.index(k)] for k in surv])

@@ -1,0 +1,419 @@
+"""The simulation loop every stage runs: :func:`simulate`.
+
+One step, at ``t = t0 + k dt``::
+
+    state    = source.state()                      # the state source (Euler now, a
+                                                   #   physics engine later)
+    values   = [m.measure(state) for m in monitors]
+    reached? -> status "reached"                   # reaching-final-target (Sec. 3.6)
+    escaped? -> the real goal is restored          # reaching-temporary-target
+    cmd      = controller.command(state, goal)     # forces and the nominal command
+    fatal monitor below its limit -> failure       # collision, left the object, tipped
+    trapped? -> temporary target or failure        # local-minimum condition (escape.py)
+    t >= t_stop -> status "stopped"; k >= step limit -> failure "time_limit"
+    u        = filter(cmd.nominal)                 # the safety QP, when configured
+    record the row; stop, or source.advance(u, dt)
+
+The controller returns a *desired velocity*; the loop applies the filter's answer and
+hands it to the state source, which integrates it. :class:`MoverState` and
+:class:`RigidBodyState` integrate with explicit Euler; a later source (velocity state,
+acceleration limits, a physics engine supplying the object pose) implements the same
+two methods, ``state()`` and ``advance(command, dt)``.
+
+The step limit is ``ceil(max_time / dt - 1e-9)`` steps (the ``1e-9`` keeps a
+``max_time`` that is a whole number of steps from gaining one through rounding). A
+safety event (``safety_relaxed`` / ``safety_hold``) is raised when the filter's status
+changes to ``"relaxed"`` or ``"hold"``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..events import Event, Failure, RobotId
+from ..iapf import reaching_target_condition
+from ..params import MotionParams
+from .escape import EscapePolicy
+from .monitors import Monitor
+from .trajectory import Trajectory
+
+__all__ = [
+    "Command",
+    "Controller",
+    "MoverState",
+    "RigidBodyState",
+    "State",
+    "StateSource",
+    "StepRules",
+    "simulate",
+    "step_limit",
+]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class State:
+    """The team at one instant: every robot's position (n, 2) and the object's centroid."""
+
+    positions: FloatArray
+    centroid: FloatArray
+
+
+class StateSource(Protocol):
+    """Where the state comes from and how a command changes it (the integrator hook)."""
+
+    def state(self) -> State: ...
+
+    def advance(self, command: FloatArray, dt: float) -> None: ...
+
+
+class MoverState:
+    """One robot (row ``row``) moves with velocity ``command``; the others stand still.
+
+    Explicit Euler: ``q <- q + dt u``. The object does not move.
+    """
+
+    def __init__(self, positions: FloatArray, row: int, centroid: FloatArray) -> None:
+        self.base = np.array(positions, dtype=float)
+        self.row = int(row)
+        self.q = self.base[self.row].copy()
+        self.centroid = np.array(centroid, dtype=float)
+
+    def state(self) -> State:
+        pos = self.base.copy()
+        pos[self.row] = self.q
+        return State(pos, self.centroid)
+
+    def advance(self, command: FloatArray, dt: float) -> None:
+        self.q = self.q + dt * command
+
+
+class RigidBodyState:
+    """The robots and the object translate together with one velocity (Sec. 4.1).
+
+    Explicit Euler on the centroid: ``c <- c + u dt``; robot i is ``c + offset_i``.
+    """
+
+    def __init__(self, positions: FloatArray, centroid: FloatArray) -> None:
+        self.c = np.array(centroid, dtype=float)
+        self.offsets = np.array(positions, dtype=float) - self.c
+
+    def state(self) -> State:
+        return State(self.c + self.offsets, self.c.copy())
+
+    def advance(self, command: FloatArray, dt: float) -> None:
+        self.c = self.c + command * dt
+
+
+@dataclass(frozen=True)
+class Command:
+    """What a controller computed at one state.
+
+    Attributes
+    ----------
+    nominal
+        The desired velocity (the IAPF force capped at v_max), m/s.
+    total
+        The resultant force before the cap (its norm is the local-minimum test), m/s.
+    forces
+        Every force component, by name (recorded per step), m/s.
+    """
+
+    nominal: FloatArray
+    total: FloatArray
+    forces: dict[str, FloatArray] = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    """A stage's controller: the desired velocity, the filter call, its events.
+
+    A controller that escapes local minima also implements
+    :class:`~mrs_convex.sim.escape.TargetChooser`.
+    """
+
+    robot: RobotId
+    robot_ids: tuple[int, ...]
+
+    def point(self, state: State) -> FloatArray:
+        """The controlled point whose goal is ``goal`` (2,), m."""
+        ...
+
+    def command(self, state: State, goal: FloatArray) -> Command:
+        """Forces and the desired velocity toward ``goal``."""
+        ...
+
+    def filter(self, safety: Any, state: State, nominal: FloatArray) -> Any:
+        """Pass ``nominal`` through the safety filter; return its ``SafetyResult``."""
+        ...
+
+    def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:
+        """The event that reports arrival."""
+        ...
+
+    def failure_message(self, kind: str, state: State, escapes: int, reason: str | None) -> str:
+        """The sentence of a failure of ``kind`` (``"time_limit"``, ``"trapped"``, ...)."""
+        ...
+
+
+@dataclass(frozen=True)
+class StepRules:
+    """Where the stages' step rules still differ (each field is unified in turn).
+
+    Attributes
+    ----------
+    checks
+        ``"before"``: fatal monitors and the step limit are tested before the filter, and
+        a row that ends the run is recorded with a zero command (transport);
+        ``"after"``: they are tested after the row is recorded with its command
+        (repositioning).
+    new_target_acts
+        ``"now"``: a new temporary target sets this row's forces and command
+        (transport); ``"next"``: this row keeps the trapped forces, the new goal acts
+        from the next step (repositioning).
+    step_limit
+        ``"ceil-eps"``: ``ceil(max_time / dt - 1e-9)``; ``"ceil"``: ``ceil(max_time / dt)``.
+    """
+
+    checks: Literal["before", "after"] = "before"
+    new_target_acts: Literal["now", "next"] = "now"
+    step_limit: Literal["ceil-eps", "ceil"] = "ceil-eps"
+
+
+def step_limit(motion: MotionParams, rule: str = "ceil-eps") -> int:
+    """Number of steps a run may take before it fails on ``motion.max_time``."""
+    if rule == "ceil":
+        return math.ceil(motion.max_time / motion.dt)
+    return math.ceil(motion.max_time / motion.dt - 1e-9)
+
+
+class _Recorder:
+    """Per-step lists, turned into arrays once at the end."""
+
+    def __init__(self, monitors: Sequence[Monitor]) -> None:
+        self.t: list[float] = []
+        self.positions: list[FloatArray] = []
+        self.centroid: list[FloatArray] = []
+        self.goal: list[FloatArray] = []
+        self.nominal: list[FloatArray] = []
+        self.command: list[FloatArray] = []
+        self.total: list[FloatArray] = []
+        self.forces: dict[str, list[FloatArray]] = {}
+        self.values: dict[str, list[float]] = {m.name: [] for m in monitors}
+        self.changed: list[bool] = []
+        self.correction: list[float] = []
+        self.qp_time: list[float] = []
+        self.status: list[str] = []
+
+
+def simulate(
+    controller: Controller,
+    source: StateSource,
+    motion: MotionParams,
+    goal: FloatArray,
+    *,
+    safety: Any = None,
+    monitors: Sequence[Monitor] = (),
+    escape: EscapePolicy | None = None,
+    t0: float = 0.0,
+    t_stop: float | None = None,
+    rules: StepRules | None = None,
+) -> Trajectory:
+    """Run ``controller`` on ``source`` until the goal, ``t_stop``, a failure or the limit.
+
+    Parameters
+    ----------
+    controller
+        The stage's controller (:class:`Controller`).
+    source
+        The state source and integrator (:class:`StateSource`).
+    motion
+        ``dt``, ``goal_tol``, ``max_time`` (and the escape thresholds).
+    goal
+        The real goal of ``controller.point`` (2,), m.
+    safety
+        A ``safety.SafetyFilter`` (or ``None``): every nominal command of a step that
+        does not end the run goes through ``controller.filter``.
+    monitors
+        :class:`~mrs_convex.sim.monitors.Monitor` objects, measured at every step.
+    escape
+        The :class:`~mrs_convex.sim.escape.EscapePolicy`, or ``None`` (no local-minimum
+        handling: the goal never changes).
+    t0
+        Time of the first row, s.
+    t_stop
+        Time at which the run pauses (status ``"stopped"``), s, or ``None``.
+    rules
+        :class:`StepRules`.
+
+    Returns
+    -------
+    Trajectory
+    """
+    rules = StepRules() if rules is None else rules
+    dt = motion.dt
+    real_goal = np.array(goal, dtype=float)
+    max_steps = step_limit(motion, rules.step_limit)
+    before = rules.checks == "before"
+    events: list[Event] = []
+    rec = _Recorder(monitors)
+    status: str | None = None
+    failure: Failure | None = None
+    prev_safety = "ok"
+    robot = controller.robot
+    zero: FloatArray | None = None
+    k = 0
+    while True:
+        t = t0 + k * dt
+        state = source.state()
+        point = controller.point(state)
+        values = [m.measure(state.positions, state.centroid) for m in monitors]
+        # -- reaching final / temporary target (Sec. 3.6) ---------------------------------
+        if reaching_target_condition(point, real_goal, motion.goal_tol):
+            status = "reached"
+        elif escape is not None:
+            escape.check_escaped(t, state, events)
+        active = escape.active if escape is not None else real_goal
+        cmd = controller.command(state, active)
+        rec_goal = active
+        # -- invariants (before mode) ------------------------------------------------------
+        if before and status is None:
+            failure = _fatal(monitors, values, state, t)
+        # -- local minimum (Sec. 3.6, 3.4 / 4.2) ----------------------------------------------
+        if status is None and failure is None and escape is not None:
+            new_goal, failure = escape.check_trapped(t, state, cmd.total, events)
+            if new_goal and rules.new_target_acts == "now":
+                rec_goal = escape.active
+                cmd = controller.command(state, rec_goal)
+        if status is None and failure is None and t_stop is not None and t >= t_stop - 1e-12:
+            status = "stopped"
+        if before and status is None and failure is None and k >= max_steps:
+            msg = controller.failure_message("time_limit", state, _n(escape), None)
+            failure = Failure("time_limit", t, robot, (), msg)
+        ended = status is not None or failure is not None
+        # -- the safety filter ------------------------------------------------------------
+        nominal = cmd.nominal
+        command = nominal
+        s_changed, s_corr, s_time, s_status = False, 0.0, 0.0, "off"
+        if safety is not None and not ended:
+            res = controller.filter(safety, state, nominal)
+            command = np.asarray(res.command, dtype=float)
+            s_changed, s_corr, s_time, s_status = (
+                bool(res.changed),
+                float(res.correction),
+                float(res.qp_time),
+                str(res.status),
+            )
+            if s_status != "ok" and s_status != prev_safety:
+                kind = "safety_hold" if s_status == "hold" else "safety_relaxed"
+                events.append(Event(kind, robot, t, (), {"reason": res.reason or ""}))
+                logger.info("%s: safety %s at t=%.3f s: %s", robot, s_status, t, res.reason)
+            prev_safety = s_status
+        if status is not None or (before and ended):
+            if zero is None:
+                zero = np.zeros_like(np.asarray(nominal, dtype=float))
+            command = zero
+        # -- record -----------------------------------------------------------------------
+        rec.t.append(t)
+        rec.positions.append(state.positions)
+        rec.centroid.append(state.centroid)
+        rec.goal.append(np.array(rec_goal, dtype=float))
+        rec.nominal.append(nominal)
+        rec.command.append(command)
+        rec.total.append(cmd.total)
+        for name, value in cmd.forces.items():
+            rec.forces.setdefault(name, []).append(value)
+        for m, v in zip(monitors, values, strict=True):
+            rec.values[m.name].append(v)
+        rec.changed.append(s_changed)
+        rec.correction.append(s_corr)
+        rec.qp_time.append(s_time)
+        rec.status.append(s_status)
+        # -- invariants and the step limit (after mode) -------------------------------------
+        if not before and failure is None:
+            failure = _fatal(monitors, values, state, t)
+            if failure is None and status is None and k >= max_steps:
+                failure = Failure(
+                    "time_limit",
+                    t,
+                    robot,
+                    (),
+                    controller.failure_message("time_limit", state, _n(escape), None),
+                )
+        if failure is not None:
+            status = "failed"
+            events.append(failure.event())
+            logger.warning("%s failed at t=%.3f s: %s", robot, t, failure.message)
+            break
+        if status == "reached":
+            err = float(np.linalg.norm(real_goal - point))
+            events.append(controller.reached_event(t, state, err, _n(escape)))
+            break
+        if status is not None:
+            break
+        source.advance(command, dt)
+        k += 1
+    return _trajectory(controller, rec, monitors, events, escape, status, failure, safety)
+
+
+def _n(escape: EscapePolicy | None) -> int:
+    return 0 if escape is None else escape.escapes
+
+
+def _fatal(
+    monitors: Sequence[Monitor], values: Sequence[float], state: State, t: float
+) -> Failure | None:
+    """The first fatal monitor below ``limit - tol``, as a failure record."""
+    for m, v in zip(monitors, values, strict=True):
+        if m.fatal and v < m.limit - m.tol:
+            robot, obstacles, message = m.explain(state.positions, state.centroid, t)
+            return Failure(m.kind, t, robot, obstacles, message)
+    return None
+
+
+def _trajectory(
+    controller: Controller,
+    rec: _Recorder,
+    monitors: Sequence[Monitor],
+    events: list[Event],
+    escape: EscapePolicy | None,
+    status: str | None,
+    failure: Failure | None,
+    safety: Any,
+) -> Trajectory:
+    def arr(x: list[Any]) -> FloatArray:
+        return np.asarray(x, dtype=float)
+
+    return Trajectory(
+        robot=controller.robot,
+        robot_ids=tuple(controller.robot_ids),
+        t=arr(rec.t),
+        positions=arr(rec.positions),
+        centroid=arr(rec.centroid),
+        goal=arr(rec.goal),
+        nominal=arr(rec.nominal),
+        command=arr(rec.command),
+        total=arr(rec.total),
+        forces={k: arr(v) for k, v in rec.forces.items()},
+        values={k: arr(v) for k, v in rec.values.items()},
+        limits={m.name: m.limit for m in monitors},
+        safety_changed=np.asarray(rec.changed, dtype=bool),
+        safety_correction=arr(rec.correction),
+        safety_qp_time=arr(rec.qp_time),
+        safety_status=rec.status,
+        events=events,
+        temporary_targets=[] if escape is None else list(escape.targets),
+        status=status,  # type: ignore[arg-type]
+        failure=failure,
+        filtered=safety is not None,
+        monitors=tuple(monitors),
+    )
