@@ -180,19 +180,18 @@ class StepRules:
         ``"now"``: a new temporary target sets this row's forces and command
         (transport); ``"next"``: this row keeps the trapped forces, the new goal acts
         from the next step (repositioning).
-    step_limit
-        ``"ceil-eps"``: ``ceil(max_time / dt - 1e-9)``; ``"ceil"``: ``ceil(max_time / dt)``.
     """
 
     checks: Literal["before", "after"] = "before"
     new_target_acts: Literal["now", "next"] = "now"
-    step_limit: Literal["ceil-eps", "ceil"] = "ceil-eps"
 
 
-def step_limit(motion: MotionParams, rule: str = "ceil-eps") -> int:
-    """Number of steps a run may take before it fails on ``motion.max_time``."""
-    if rule == "ceil":
-        return math.ceil(motion.max_time / motion.dt)
+def step_limit(motion: MotionParams) -> int:
+    """Number of steps a run may take before it fails on ``motion.max_time``.
+
+    ``ceil(max_time / dt - 1e-9)``: a ``max_time`` that is a whole number of steps
+    (up to rounding of the division) gives exactly that many steps, T = limit + 1 rows.
+    """
     return math.ceil(motion.max_time / motion.dt - 1e-9)
 
 
@@ -262,7 +261,7 @@ def simulate(
     rules = StepRules() if rules is None else rules
     dt = motion.dt
     real_goal = np.array(goal, dtype=float)
-    max_steps = step_limit(motion, rules.step_limit)
+    max_steps = step_limit(motion)
     before = rules.checks == "before"
     events: list[Event] = []
     rec = _Recorder(monitors)
