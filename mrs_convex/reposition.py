@@ -669,7 +669,7 @@ def _move_robot(
         monitors=monitors,
         escape=EscapePolicy(ctrl, target, motion, stall="progress"),
         t0=t_start,
-        rules=StepRules(checks="after", new_target_acts="next"),
+        rules=StepRules(new_target_acts="next"),
     )
     return RobotMove.from_trajectory(traj, row, positions[row], target)
 

@@ -726,7 +726,7 @@ def transport(
         escape=EscapePolicy(ctrl, c_goal, motion, stall="displacement"),
         t0=float(t0),
         t_stop=t_stop,
-        rules=StepRules(checks="before", new_target_acts="now"),
+        rules=StepRules(new_target_acts="now"),
     )
     result = TransportResult.from_trajectory(
         traj,

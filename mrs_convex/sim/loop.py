@@ -171,18 +171,12 @@ class StepRules:
 
     Attributes
     ----------
-    checks
-        ``"before"``: fatal monitors and the step limit are tested before the filter, and
-        a row that ends the run is recorded with a zero command (transport);
-        ``"after"``: they are tested after the row is recorded with its command
-        (repositioning).
     new_target_acts
         ``"now"``: a new temporary target sets this row's forces and command
         (transport); ``"next"``: this row keeps the trapped forces, the new goal acts
         from the next step (repositioning).
     """
 
-    checks: Literal["before", "after"] = "before"
     new_target_acts: Literal["now", "next"] = "now"
 
 
@@ -262,7 +256,6 @@ def simulate(
     dt = motion.dt
     real_goal = np.array(goal, dtype=float)
     max_steps = step_limit(motion)
-    before = rules.checks == "before"
     events: list[Event] = []
     rec = _Recorder(monitors)
     status: str | None = None
@@ -284,8 +277,8 @@ def simulate(
         active = escape.active if escape is not None else real_goal
         cmd = controller.command(state, active)
         rec_goal = active
-        # -- invariants (before mode) ------------------------------------------------------
-        if before and status is None:
+        # -- invariants: a fatal monitor below its limit ends the run ------------------------
+        if status is None:
             failure = _fatal(monitors, values, state, t)
         # -- local minimum (Sec. 3.6, 3.4 / 4.2) ----------------------------------------------
         if status is None and failure is None and escape is not None:
@@ -295,7 +288,7 @@ def simulate(
                 cmd = controller.command(state, rec_goal)
         if status is None and failure is None and t_stop is not None and t >= t_stop - 1e-12:
             status = "stopped"
-        if before and status is None and failure is None and k >= max_steps:
+        if status is None and failure is None and k >= max_steps:
             msg = controller.failure_message("time_limit", state, _n(escape), None)
             failure = Failure("time_limit", t, robot, (), msg)
         ended = status is not None or failure is not None
@@ -317,7 +310,7 @@ def simulate(
                 events.append(Event(kind, robot, t, (), {"reason": res.reason or ""}))
                 logger.info("%s: safety %s at t=%.3f s: %s", robot, s_status, t, res.reason)
             prev_safety = s_status
-        if status is not None or (before and ended):
+        if ended:  # the row that ends the run: nothing is integrated from it
             if zero is None:
                 zero = np.zeros_like(np.asarray(nominal, dtype=float))
             command = zero
@@ -337,17 +330,6 @@ def simulate(
         rec.correction.append(s_corr)
         rec.qp_time.append(s_time)
         rec.status.append(s_status)
-        # -- invariants and the step limit (after mode) -------------------------------------
-        if not before and failure is None:
-            failure = _fatal(monitors, values, state, t)
-            if failure is None and status is None and k >= max_steps:
-                failure = Failure(
-                    "time_limit",
-                    t,
-                    robot,
-                    (),
-                    controller.failure_message("time_limit", state, _n(escape), None),
-                )
         if failure is not None:
             status = "failed"
             events.append(failure.event())
