@@ -62,7 +62,7 @@ from .geometry import ConvexPolygon, Obstacle, as_points, hull_margin
 from .iapf import choose_temporary_target, involved_obstacles, robot_forces
 from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy
-from .sim.loop import Command, MoverState, State, StepRules, simulate
+from .sim.loop import Command, MoverState, State, simulate
 from .sim.monitors import Balance, Boundary, Clearance
 from .sim.trajectory import TemporaryTarget, Trajectory
 from .util import finite_or_none, obstacle_dict
@@ -669,7 +669,6 @@ def _move_robot(
         monitors=monitors,
         escape=EscapePolicy(ctrl, target, motion, stall="progress"),
         t0=t_start,
-        rules=StepRules(new_target_acts="next"),
     )
     return RobotMove.from_trajectory(traj, row, positions[row], target)
 

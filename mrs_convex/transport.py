@@ -41,7 +41,7 @@ from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin,
 from .iapf import candidate_targets, transport_forces
 from .params import IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy
-from .sim.loop import Command, RigidBodyState, State, StepRules, simulate
+from .sim.loop import Command, RigidBodyState, State, simulate
 from .sim.monitors import Clearance
 from .sim.trajectory import RunStatus, TemporaryTarget, Trajectory
 from .util import check_obstacles, check_robot_ids, check_time, check_type, jsonable, obstacle_dict
@@ -726,7 +726,6 @@ def transport(
         escape=EscapePolicy(ctrl, c_goal, motion, stall="displacement"),
         t0=float(t0),
         t_stop=t_stop,
-        rules=StepRules(new_target_acts="now"),
     )
     result = TransportResult.from_trajectory(
         traj,

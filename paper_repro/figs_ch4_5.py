@@ -478,16 +478,15 @@ def fig_4_3(ctx: Context) -> FigureResult:
         raise ValueError("fig_4_2's run has no trap / temporary target / escape to plot")
     lm = st["lm"][0]
     kb = _near(t, lm.t)
-    # At the trap step the leg records the force toward the temporary target it has just
-    # switched to (c); the trapped force there (b) is the one the local-minimum condition
-    # measured, carried by the event. Both are drawn at t_b (the jump b -> c).
-    b = float(lm.detail["force"])
-    c = float(mag[kb])
+    # The trap step records the trapped force (b); the temporary target acts from the
+    # next step, which records the force toward it (c): the jump b -> c.
+    kc = kb + 1
+    b = float(mag[kb])
+    c = float(mag[kc])
     kg = _near(t, st["esc"][0].t)  # the escape step records the force toward the goal (g)
     kf = kg - 1
     f, g = float(mag[kf]), float(mag[kg])
-    tt_plot = np.concatenate([t[: kb + 1], t[kb:]])
-    mm_plot = np.concatenate([mag[:kb], [b], mag[kb:]])
+    tt_plot, mm_plot = t, mag
     fig, ax = plotting.new_figure(figsize=(10.0, 5.0))
     plotting.draw_force_magnitude(
         ax,
@@ -505,7 +504,7 @@ def fig_4_3(ctx: Context) -> FigureResult:
     for tk, val, lab, dy in (
         (t[0], float(mag[0]), "a", 8),
         (t[kb], b, "b", -16),
-        (t[kb], c, "c", 8),
+        (t[kc], c, "c", 8),
         (t[kf], f, "f", -16),
         (t[kg], g, "g", 8),
     ):
@@ -539,7 +538,7 @@ def fig_4_3(ctx: Context) -> FigureResult:
     checks.add(
         "c_force_rises_on_temporary_target",
         c > 100.0 * b and c >= vmax,
-        f"|F(c)| = {c:.2f} m/s at t = {t[kb]:.3f} s, toward the temporary target",
+        f"|F(c)| = {c:.2f} m/s at t = {t[kc]:.3f} s, toward the temporary target",
     )
     checks.add(
         "c_to_f_fluctuates_while_robot_4_is_in_a_field",
@@ -570,7 +569,7 @@ def fig_4_3(ctx: Context) -> FigureResult:
             for k, tk, val in (
                 ("a", t[0], float(mag[0])),
                 ("b", t[kb], b),
-                ("c", t[kb], c),
+                ("c", t[kc], c),
                 ("f", t[kf], f),
                 ("g", t[kg], g),
             )

@@ -164,13 +164,14 @@ def test_opposite_repulsions_trap_is_escaped_by_a_temporary_target():
     moved = robots + (temp.centroid - poly.centroid)
     xy = np.array([o.position for o in obs])
     assert np.linalg.norm(moved[:, None] - xy, axis=-1).min() >= P.rho_o - 1e-9
-    # active goal switched to the temporary target and back
+    # active goal switched to the temporary target (from the step after the trap) and back
     k_tt = int(np.searchsorted(res.t, tt.t))
     k_esc = int(np.searchsorted(res.t, esc.t))
-    np.testing.assert_allclose(res.goal[k_tt - 1], goal)
-    np.testing.assert_allclose(res.goal[k_tt], temp.centroid)
+    np.testing.assert_allclose(res.goal[k_tt], goal)
+    np.testing.assert_allclose(res.goal[k_tt + 1], temp.centroid)
     np.testing.assert_allclose(res.goal[k_esc], goal)
-    assert res.magnitude[k_tt] > 10 * res.magnitude[k_tt - 1]  # the jump c of Fig. 4.3
+    assert res.magnitude[k_tt] == pytest.approx(lm.detail["force"])  # b of Fig. 4.3
+    assert res.magnitude[k_tt + 1] > 10 * res.magnitude[k_tt]  # the jump b -> c
     assert res.min_clearance >= P.rho_c
 
 

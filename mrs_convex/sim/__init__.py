@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 from .escape import DisplacementStall, EscapeChoice, EscapePolicy, ProgressStall
-from .loop import Command, MoverState, RigidBodyState, State, StepRules, simulate, step_limit
+from .loop import Command, MoverState, RigidBodyState, State, simulate, step_limit
 from .monitors import Balance, Boundary, Clearance, Monitor
 from .trajectory import (
     RUN_STATUSES,
@@ -38,7 +38,6 @@ __all__ = [
     "ProgressStall",
     "RigidBodyState",
     "State",
-    "StepRules",
     "TemporaryTarget",
     "Trajectory",
     "Violation",

@@ -222,7 +222,10 @@ class EscapePolicy:
         self.targets[-1] = done
         events.append(
             Event(
-                "escaped", self.chooser.robot, t, temp.involved,
+                "escaped",
+                self.chooser.robot,
+                t,
+                temp.involved,
                 self.chooser.escaped_detail(state, done),
             )
         )
@@ -291,4 +294,3 @@ class EscapePolicy:
 
 def _who(robot: RobotId) -> str:
     return "the MRS" if robot == "mrs" else f"robot {robot}"
-

@@ -9,7 +9,7 @@ One step, at ``t = t0 + k dt``::
     escaped? -> the real goal is restored          # reaching-temporary-target
     cmd      = controller.command(state, goal)     # forces and the nominal command
     fatal monitor below its limit -> failure       # collision, left the object, tipped
-    trapped? -> temporary target or failure        # local-minimum condition (escape.py)
+    trapped? -> temporary target (from the next step on) or failure   # escape.py
     t >= t_stop -> status "stopped"; k >= step limit -> failure "time_limit"
     u        = filter(cmd.nominal)                 # the safety QP, when configured
     record the row; stop, or source.advance(u, dt)
@@ -32,7 +32,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,7 +51,6 @@ __all__ = [
     "RigidBodyState",
     "State",
     "StateSource",
-    "StepRules",
     "simulate",
     "step_limit",
 ]
@@ -165,21 +164,6 @@ class Controller(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class StepRules:
-    """Where the stages' step rules still differ (each field is unified in turn).
-
-    Attributes
-    ----------
-    new_target_acts
-        ``"now"``: a new temporary target sets this row's forces and command
-        (transport); ``"next"``: this row keeps the trapped forces, the new goal acts
-        from the next step (repositioning).
-    """
-
-    new_target_acts: Literal["now", "next"] = "now"
-
-
 def step_limit(motion: MotionParams) -> int:
     """Number of steps a run may take before it fails on ``motion.max_time``.
 
@@ -219,7 +203,6 @@ def simulate(
     escape: EscapePolicy | None = None,
     t0: float = 0.0,
     t_stop: float | None = None,
-    rules: StepRules | None = None,
 ) -> Trajectory:
     """Run ``controller`` on ``source`` until the goal, ``t_stop``, a failure or the limit.
 
@@ -245,14 +228,11 @@ def simulate(
         Time of the first row, s.
     t_stop
         Time at which the run pauses (status ``"stopped"``), s, or ``None``.
-    rules
-        :class:`StepRules`.
 
     Returns
     -------
     Trajectory
     """
-    rules = StepRules() if rules is None else rules
     dt = motion.dt
     real_goal = np.array(goal, dtype=float)
     max_steps = step_limit(motion)
@@ -276,16 +256,14 @@ def simulate(
             escape.check_escaped(t, state, events)
         active = escape.active if escape is not None else real_goal
         cmd = controller.command(state, active)
-        rec_goal = active
         # -- invariants: a fatal monitor below its limit ends the run ------------------------
         if status is None:
             failure = _fatal(monitors, values, state, t)
         # -- local minimum (Sec. 3.6, 3.4 / 4.2) ----------------------------------------------
         if status is None and failure is None and escape is not None:
-            new_goal, failure = escape.check_trapped(t, state, cmd.total, events)
-            if new_goal and rules.new_target_acts == "now":
-                rec_goal = escape.active
-                cmd = controller.command(state, rec_goal)
+            # A new temporary target acts from the next step: this row keeps the trapped
+            # forces and their command (point b of Fig. 3.9 / 4.3; c is the next row).
+            _, failure = escape.check_trapped(t, state, cmd.total, events)
         if status is None and failure is None and t_stop is not None and t >= t_stop - 1e-12:
             status = "stopped"
         if status is None and failure is None and k >= max_steps:
@@ -318,7 +296,7 @@ def simulate(
         rec.t.append(t)
         rec.positions.append(state.positions)
         rec.centroid.append(state.centroid)
-        rec.goal.append(np.array(rec_goal, dtype=float))
+        rec.goal.append(np.array(active, dtype=float))
         rec.nominal.append(nominal)
         rec.command.append(command)
         rec.total.append(cmd.total)
