@@ -383,8 +383,9 @@ class TransportResult:
         Number of temporary targets taken.
     safety_changed, safety_correction, safety_qp_time, safety_status
         (T,) per step when the safety filter ran (else ``None``): whether it changed
-        the command, |u - u_nom| (m/s), QP time (s) and its status (``"none"`` on the
-        last row, where no command is filtered).
+        the command, |u - u_nom| (m/s), QP time (s) and its status
+        (:data:`mrs_convex.sim.SAFETY_STATUSES`: ``"off"`` on the last row, where no
+        command is filtered).
     clearance_margin
         (T,) ``clearance`` minus the collision range kept (``SafetyParams.clearance``
         or rho_c), m.
@@ -438,8 +439,6 @@ class TransportResult:
         clearance = traj.values["clearance"]
         filtered = traj.filtered
         status = list(traj.safety_status)
-        if filtered:  # the leg's last row is not filtered
-            status = ["none" if x == "off" else x for x in status]
         return cls(
             robot_ids=traj.robot_ids,
             t=traj.t,
