@@ -83,6 +83,8 @@ class RobotMove:
 
     Sample ``k`` is the state at ``times[k]`` and the forces and command computed there
     (the command is integrated to give sample ``k + 1``). Force components are m/s.
+    The kernel's record is :attr:`trajectory`; ``times`` / ``path`` are this stage's
+    names for its ``t`` / ``positions[:, row]`` (``t`` and ``positions`` work here too).
 
     Attributes
     ----------
@@ -189,6 +191,11 @@ class RobotMove:
     def failure(self) -> str | None:
         """Why the move failed, or ``None``."""
         return None if self.failure_record is None else self.failure_record.message
+
+    @property
+    def t(self) -> FloatArray:
+        """(k,) the kernel's name for ``times`` (:class:`~mrs_convex.sim.Trajectory`), s."""
+        return self.times
 
     @property
     def force_magnitude(self) -> FloatArray:

@@ -483,6 +483,11 @@ class TransportResult:
         return self.status == "stopped"
 
     @property
+    def positions(self) -> FloatArray:
+        """(T, n, 2) the kernel's name for ``robots`` (:class:`~mrs_convex.sim.Trajectory`)."""
+        return self.robots
+
+    @property
     def final_robots(self) -> FloatArray:
         """(n, 2) robot positions at the end of the leg, m."""
         return self.robots[-1].copy()
