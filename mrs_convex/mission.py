@@ -276,6 +276,11 @@ class MissionResult:
     params: dict[str, Any]
     unapplied_faults: tuple[Fault, ...] = ()
 
+    @property
+    def status(self) -> str:
+        """``"reached"`` (the last waypoint, within ``goal_tol``) or ``"failed"``."""
+        return "reached" if self.success else "failed"
+
     def stages_of(self, kind: str) -> list[MissionStage]:
         """The stages of one kind, in order."""
         return [s for s in self.stages if s.kind == kind]
@@ -285,6 +290,7 @@ class MissionResult:
         return {
             "kind": "mission",
             "success": self.success,
+            "status": self.status,
             "failure": self.failure,
             "t_end": round(self.t_end, 6),
             "goal_error": _finite_or_none(self.goal_error),

@@ -193,6 +193,16 @@ class RobotMove:
         return None if self.failure_record is None else self.failure_record.message
 
     @property
+    def status(self) -> str:
+        """``"reached"`` or ``"failed"`` (:data:`mrs_convex.sim.RUN_STATUSES`)."""
+        return "reached" if self.reached else "failed"
+
+    @property
+    def success(self) -> bool:
+        """True when the robot reached its spot (``reached``)."""
+        return self.reached
+
+    @property
     def t(self) -> FloatArray:
         """(k,) the kernel's name for ``times`` (:class:`~mrs_convex.sim.Trajectory`), s."""
         return self.times
@@ -343,6 +353,11 @@ class ReconfigurationResult:
     obstacles: list[Obstacle] = field(default_factory=list)
     params: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def status(self) -> str:
+        """``"reached"`` (every survivor on its spot) or ``"failed"``."""
+        return "reached" if self.success else "failed"
+
     def events_of(self, kind: str, robot: int | None = None) -> list[Event]:
         """Events of one kind (optionally of one robot)."""
         return [e for e in self.events if e.kind == kind and (robot is None or e.robot == robot)]
@@ -369,6 +384,7 @@ class ReconfigurationResult:
             "events": [e.as_dict() for e in self.events],
             "travel": {str(k): float(v) for k, v in self.travel.items()},
             "success": self.success,
+            "status": self.status,
             "failure": self.failure,
             "min_clearance": finite_or_none(self.min_clearance),
             "min_boundary_margin": finite_or_none(self.min_boundary_margin),
