@@ -457,6 +457,8 @@ class MissionTask:
 _METRIC_DEFAULTS: dict[str, Any] = {
     "success": False,
     "failure": None,
+    "failure_kind": None,
+    "failure_stage": None,
     "min_clearance": None,
     "min_boundary": None,
     "min_balance": None,
@@ -683,9 +685,12 @@ def mission_metrics(result: Any) -> dict[str, Any]:
     bound.append(float(result.min_boundary_margin))
     bal.append(float(result.min_balance_margin))
     events = Counter(e.kind for e in result.events)
+    record = getattr(result, "failure_record", None)  # None for stand-in results too
     return {
         "success": bool(result.success),
         "failure": result.failure,
+        "failure_kind": None if record is None else record.kind,
+        "failure_stage": None if record is None else record.stage,
         "min_clearance": min(clear),
         "min_boundary": min(bound),
         "min_balance": min(bal),
@@ -1620,13 +1625,27 @@ def _progress(total: int, enabled: bool) -> Any:
 # ---------------------------------------------------------------------------------------
 
 
-def failure_class(reason: str | None) -> str:
-    """A failure reason without its numbers and robot lists, for counting alike failures.
+def failure_class(record: Mapping[str, Any] | str | None) -> str:
+    """The class of a failure, for counting alike failures.
 
+    A campaign record that carries the mission's failure record (``failure_kind``, one of
+    :data:`mrs_convex.events.FAILURE_KINDS`, and ``failure_stage``) is classified by
+    kind: ``"transport: trapped"``, ``"reconfiguration: collision"``,
+    ``"mission: goal_missed"`` (the stage's kind, without its waypoints).
+
+    A bare reason (or an older record without ``failure_kind``) falls back to its text
+    without numbers and robot lists:
     ``"transport II -> III failed: trapped: local minimum after 10 temporary targets"``
-    becomes ``"transport II -> III failed: trapped"``; robot lists become ``[..]`` and
-    numbers ``#``.
+    becomes ``"transport II -> III failed: trapped"`` (lists ``[..]``, numbers ``#``).
     """
+    if isinstance(record, Mapping):
+        kind = record.get("failure_kind")
+        if kind:
+            stage = str(record.get("failure_stage") or "mission").split(" ")[0]
+            return f"{stage}: {kind}"
+        reason = record.get("failure")
+    else:
+        reason = record
     if not reason:
         return "(none)"
     text = re.sub(r"\[[^\]]*\]", "[..]", str(reason))
@@ -1736,7 +1755,7 @@ class _SettingStats:
             g[0] += 1
             g[1] += status == "success"
         if status == "failure":
-            self.reasons[failure_class(r["failure"])] += 1
+            self.reasons[failure_class(r)] += 1
         if status == "error":
             self.error_types[(r.get("error") or {}).get("type")] += 1
         entry = r.get("physics")

@@ -29,12 +29,13 @@ import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .events import Event
+from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin
 from .params import FormationParams, IAPFParams, MotionParams, SafetyParams, check_step_budget
@@ -251,6 +252,9 @@ class MissionResult:
         The parameters used, as plain dictionaries (for the log).
     unapplied_faults
         Faults that never took effect (their time or waypoint was never reached).
+    failure_record
+        The failure as a record (:class:`~mrs_convex.events.Failure`: kind, t, robot,
+        obstacles, message, stage), or ``None``; ``failure`` is its message.
     """
 
     polygon: ConvexPolygon
@@ -275,6 +279,7 @@ class MissionResult:
     min_balance_margin: float
     params: dict[str, Any]
     unapplied_faults: tuple[Fault, ...] = ()
+    failure_record: Failure | None = None
 
     @property
     def status(self) -> str:
@@ -313,6 +318,9 @@ class MissionResult:
                 "min_balance_margin": _finite_or_none(self.min_balance_margin),
             },
             "unapplied_faults": [f.as_dict() for f in self.unapplied_faults],
+            "failure_record": None
+            if self.failure_record is None
+            else self.failure_record.as_dict(),
             "params": self.params,
             "events": [e.as_dict() for e in self.events],
             "stages": [s.to_dict() for s in self.stages],
@@ -568,7 +576,6 @@ def run_mission(
         raise InvalidInputError("give exactly one of n_robots (optimal formation) and robots")
     stages: list[MissionStage] = []
     events: list[Event] = []
-    margins = _Margins()
 
     def notify(text: str) -> None:
         logger.info(text)
@@ -600,25 +607,11 @@ def run_mission(
             Event("formation", "mrs", 0.0, detail={"n_robots": n, "objective": fres.objective})
         )
     fault_list = _check_faults(faults, n, len(wps))
-
-    ids: list[int] = list(range(1, n + 1))  # robots in the MRS, row order of q
+    team = _Team(q=q.copy(), ids=list(range(1, n + 1)), polygon=poly)
     initial = q.copy()
-    failed: list[int] = []
-    failed_obs: list[Obstacle] = []
-    margins.measure(poly, q, obs)
-    pending_time = sorted(
-        (f for f in fault_list if f.at_time is not None),
-        key=lambda f: float(f.at_time),  # type: ignore[arg-type]
-    )
-    by_waypoint: dict[int, list[Fault]] = {}
-    for f in fault_list:
-        if f.at_waypoint is not None:
-            by_waypoint.setdefault(int(f.at_waypoint), []).append(f)
-    t = 0.0
-    failure: str | None = None
     params_log = {
         "formation": formation.as_dict(),
-        "formation_kwargs": {k: v for k, v in fkw.items() if _jsonable(v)},
+        "formation_kwargs": {k: v for k, v in fkw.items() if _plain(v)},
         "reposition": reposition.as_dict(),
         "transport": transport_params.as_dict(),
         "motion": motion.as_dict(),
@@ -626,155 +619,53 @@ def run_mission(
         "goal_tol": tol,
         "max_time": max_time,
     }
-
-    def fail_robots(robot_ids: Sequence[int], leg: int, where: str) -> str | None:
-        """Apply a fault and reconfigure; return a failure reason or None."""
-        nonlocal q, ids, t
-        newly = [k for k in robot_ids if k in ids]
-        if not newly:
-            return None
-        survivors = [k for k in ids if k not in newly]
-
-        def bury() -> None:
-            for k in newly:
-                failed.append(k)
-                failed_obs.append(
-                    Obstacle(f"robot {k}", q[ids.index(k)].copy(), formation.r, failed_robot=k)
-                )
-
-        if len(survivors) < 3:
-            for k in newly:
-                events.append(Event("fault", k, t, detail={"position": q[ids.index(k)].tolist()}))
-            bury()
-            keep = [ids.index(k) for k in survivors]
-            q, ids = q[keep], survivors
-            return (
-                f"fewer than 3 survivors after robots {newly} failed at {where}: "
-                f"{len(survivors)} left (Sec. 3.1 needs n - m >= 3)"
-            )
-        notify(f"reconfiguration at {where}: robots {newly} failed")
-        try:
-            res = reconfigure(
-                poly,
-                q,
-                newly,
-                tuple(obs) + tuple(failed_obs),
-                formation=reformation,
-                iapf=reposition,
-                motion=motion,
-                safety=safety,
-                formation_kwargs=fkw or None,
-                robot_ids=list(ids),
-                t0=t,
-            )
-        except InfeasibleError as exc:
-            for k in newly:
-                events.append(Event("fault", k, t, detail={"position": q[ids.index(k)].tolist()}))
-            bury()
-            keep = [ids.index(k) for k in survivors]
-            q, ids = q[keep], survivors
-            return f"reconfiguration at {where} is infeasible: {exc}"
-        t1 = _end_time(res, t)
-        stages.append(MissionStage("reconfiguration", leg, t, t1, res, tuple(ids), where))
-        events.extend(res.events)
-        margins.update(res)
-        bury()
-        q, ids, t = _survivor_positions(res, ids, survivors), survivors, t1
-        if not res.success:
-            return f"reconfiguration at {where} failed: {res.failure}"
-        return None
-
-    def apply_time_faults() -> str | None:
-        while pending_time and float(pending_time[0].at_time) <= t + 1e-12:  # type: ignore[arg-type]
-            f = pending_time.pop(0)
-            why = fail_robots(f.robots, leg, f"t = {float(f.at_time):.3f} s")  # type: ignore[arg-type]
-            if why:
-                return why
-        return None
-
-    leg = 0
-    failure = fail_robots(
-        [k for f in by_waypoint.get(0, []) for k in f.robots], 0, f"waypoint {wps[0].label}"
+    run = _MissionRun(
+        team=team,
+        waypoints=wps,
+        obstacles=obs,
+        faults=fault_list,
+        stages=stages,
+        events=events,
+        notify=notify,
+        reconfigure=partial(
+            reconfigure,
+            formation=reformation,
+            iapf=reposition,
+            motion=motion,
+            safety=safety,
+            formation_kwargs=fkw or None,
+        ),
+        transport=partial(transport, iapf=transport_params, motion=motion, safety=safety),
+        robot_radius=formation.r,
+        max_time=max_time,
     )
-    if failure is None:
-        failure = apply_time_faults()
-    reached_last = False
-    for leg in range(1, len(wps)):
-        if failure is not None:
-            break
-        goal = wps[leg].position
-        while failure is None:
-            if max_time is not None and t >= max_time:
-                failure = (
-                    f"mission time limit {max_time:g} s reached before waypoint {wps[leg].label}"
-                )
-                break
-            t_stop = float(pending_time[0].at_time) if pending_time else None  # type: ignore[arg-type]
-            if max_time is not None:
-                t_stop = max_time if t_stop is None else min(t_stop, max_time)
-            notify(f"transport {wps[leg - 1].label} -> {wps[leg].label}")
-            tr = transport(
-                poly,
-                q,
-                goal,
-                tuple(obs) + tuple(failed_obs),
-                iapf=transport_params,
-                motion=motion,
-                safety=safety,
-                robot_ids=list(ids),
-                t0=t,
-                t_stop=t_stop,
-            )
-            t1 = _end_time(tr, t)
-            stages.append(MissionStage("transport", leg, t, t1, tr, tuple(ids)))
-            events.extend(tr.events)
-            margins.update(tr)
-            poly = tr.final_polygon
-            q = np.array(tr.final_robots, dtype=float)
-            t = t1
-            if tr.success:
-                if not _has_goal_event(tr):
-                    events.append(
-                        Event(
-                            "goal_reached",
-                            "mrs",
-                            t,
-                            detail={"waypoint": wps[leg].label, "centroid": poly.centroid.tolist()},
-                        )
-                    )
-                break
-            if _paused(tr):
-                failure = apply_time_faults()
-                if failure is None and max_time is not None and t >= max_time - 1e-12:
-                    failure = (
-                        f"mission time limit {max_time:g} s reached before waypoint "
-                        f"{wps[leg].label}"
-                    )
-                continue
-            failure = f"transport {wps[leg - 1].label} -> {wps[leg].label} failed: {tr.failure}"
-        if failure is None:
-            failure = fail_robots(
-                [k for f in by_waypoint.get(leg, []) for k in f.robots],
-                leg,
-                f"waypoint {wps[leg].label}",
-            )
-        if failure is None:
-            failure = apply_time_faults()
-        if failure is None and leg == len(wps) - 1:
-            reached_last = True
+    run.margins.measure(team.polygon, team.q, obs)
+    record = run.execute()
 
-    goal_error = float(np.linalg.norm(poly.centroid - wps[-1].position))
-    success = failure is None and reached_last and goal_error <= tol
-    if failure is None and not success:
-        failure = (
+    goal_error = float(np.linalg.norm(team.polygon.centroid - wps[-1].position))
+    success = record is None and run.reached_last and goal_error <= tol
+    if record is None and not success:
+        record = Failure(
+            "goal_missed",
+            team.t,
+            None,
+            (),
             f"the centroid ended {goal_error:.4f} m from waypoint {wps[-1].label} "
-            f"(tolerance {tol:g} m)"
+            f"(tolerance {tol:g} m)",
         )
-    if failure is not None:
-        events.append(Event("failure", "mrs", t, detail={"reason": failure}))
-        logger.warning("mission failed: %s", failure)
+    if record is not None:
+        events.append(
+            Event(
+                "failure",
+                "mrs",
+                team.t,
+                record.obstacles,
+                {"reason": record.message, "kind": record.kind},
+            )
+        )
+        logger.warning("mission failed: %s", record.message)
     events.sort(key=lambda e: e.t)
-    used = {k for f in fault_list for k in f.robots if k in failed}
+    used = {k for f in fault_list for k in f.robots if k in team.failed}
     unapplied = tuple(f for f in fault_list if not set(f.robots) & used)
     return MissionResult(
         polygon=polygon.translated(offset),
@@ -785,24 +676,268 @@ def run_mission(
         stages=stages,
         events=events,
         success=success,
-        failure=failure,
-        t_end=t,
-        final_polygon=poly,
-        final_positions=q,
-        survivors=tuple(ids),
-        failed=tuple(failed),
-        failed_obstacles=tuple(failed_obs),
+        failure=None if record is None else record.message,
+        t_end=team.t,
+        final_polygon=team.polygon,
+        final_positions=team.q,
+        survivors=tuple(team.ids),
+        failed=tuple(team.failed),
+        failed_obstacles=tuple(team.failed_obs),
         goal_error=goal_error,
         goal_tol=tol,
-        min_clearance=margins.clearance,
-        min_boundary_margin=margins.boundary,
-        min_balance_margin=margins.balance,
+        min_clearance=run.margins.clearance,
+        min_boundary_margin=run.margins.boundary,
+        min_balance_margin=run.margins.balance,
         params=params_log,
         unapplied_faults=unapplied,
+        failure_record=record,
     )
 
 
-def _jsonable(v: Any) -> bool:
+@dataclass
+class _Team:
+    """The MRS between stages: the healthy robots, where they are, the failed ones.
+
+    Attributes
+    ----------
+    q
+        (n, 2) healthy robots' positions, rows in ``ids`` order, m.
+    ids
+        Their thesis numbers.
+    polygon
+        The object where it is now.
+    t
+        Mission time, s.
+    failed, failed_obs
+        The failed robots (failure order) and their obstacles ``"robot k"``.
+    """
+
+    q: FloatArray
+    ids: list[int]
+    polygon: ConvexPolygon
+    t: float = 0.0
+    failed: list[int] = field(default_factory=list)
+    failed_obs: list[Obstacle] = field(default_factory=list)
+
+    def position(self, k: int) -> FloatArray:
+        """Current position of healthy robot ``k``."""
+        return self.q[self.ids.index(k)]
+
+    def keep(self, survivors: Sequence[int], q: FloatArray | None = None) -> None:
+        """Keep only ``survivors`` (with new positions ``q`` in their order, if given)."""
+        if q is None:
+            q = self.q[[self.ids.index(k) for k in survivors]]
+        self.q, self.ids = np.array(q, dtype=float), list(survivors)
+
+    def bury(self, robots: Sequence[int], radius: float) -> None:
+        """Robots ``robots`` failed for good: they become obstacles ``"robot k"``."""
+        for k in robots:
+            self.failed.append(k)
+            self.failed_obs.append(
+                Obstacle(f"robot {k}", self.position(k).copy(), radius, failed_robot=k)
+            )
+
+
+@dataclass
+class _MissionRun:
+    """The stage sequence of chapter 5 over one :class:`_Team` (no closures)."""
+
+    team: _Team
+    waypoints: tuple[Waypoint, ...]
+    obstacles: tuple[Obstacle, ...]
+    faults: tuple[Fault, ...]
+    stages: list[MissionStage]
+    events: list[Event]
+    notify: Callable[[str], None]
+    reconfigure: Callable[..., Any]  # reposition.reconfigure with the mission's parameters
+    transport: Callable[..., Any]  # transport.transport with the mission's parameters
+    robot_radius: float
+    max_time: float | None
+    margins: _Margins = field(default_factory=lambda: _Margins())
+    reached_last: bool = False
+
+    def __post_init__(self) -> None:
+        self.pending_time = sorted(
+            (f for f in self.faults if f.at_time is not None),
+            key=lambda f: float(f.at_time),  # type: ignore[arg-type]
+        )
+        self.by_waypoint: dict[int, list[Fault]] = {}
+        for f in self.faults:
+            if f.at_waypoint is not None:
+                self.by_waypoint.setdefault(int(f.at_waypoint), []).append(f)
+
+    def _all_obstacles(self) -> tuple[Obstacle, ...]:
+        return tuple(self.obstacles) + tuple(self.team.failed_obs)
+
+    def _fault_events(self, robots: Sequence[int]) -> None:
+        for k in robots:
+            pos = self.team.position(k).tolist()
+            self.events.append(Event("fault", k, self.team.t, detail={"position": pos}))
+
+    def fail_robots(self, robots: Sequence[int], leg: int, where: str) -> Failure | None:
+        """Apply a fault and reconfigure (Sec. 3.1-3.6); a failure record or ``None``."""
+        team = self.team
+        newly = [k for k in robots if k in team.ids]
+        if not newly:
+            return None
+        survivors = [k for k in team.ids if k not in newly]
+        if len(survivors) < 3:
+            self._fault_events(newly)
+            team.bury(newly, self.robot_radius)
+            team.keep(survivors)
+            return Failure(
+                "too_few_robots",
+                team.t,
+                None,
+                (),
+                f"fewer than 3 survivors after robots {newly} failed at {where}: "
+                f"{len(survivors)} left (Sec. 3.1 needs n - m >= 3)",
+                stage=f"fault at {where}",
+            )
+        self.notify(f"reconfiguration at {where}: robots {newly} failed")
+        try:
+            res = self.reconfigure(
+                team.polygon,
+                team.q,
+                newly,
+                self._all_obstacles(),
+                robot_ids=list(team.ids),
+                t0=team.t,
+            )
+        except InfeasibleError as exc:
+            self._fault_events(newly)
+            team.bury(newly, self.robot_radius)
+            team.keep(survivors)
+            return Failure(
+                "infeasible",
+                team.t,
+                None,
+                (),
+                f"reconfiguration at {where} is infeasible: {exc}",
+                stage=f"reconfiguration at {where}",
+            )
+        t1 = _end_time(res, team.t)
+        self.stages.append(
+            MissionStage("reconfiguration", leg, team.t, t1, res, tuple(team.ids), where)
+        )
+        self.events.extend(res.events)
+        self.margins.update(res)
+        team.bury(newly, self.robot_radius)
+        team.keep(survivors, _survivor_positions(res, team.ids, survivors))
+        team.t = t1
+        if not res.success:
+            return _wrap(
+                res.failure_record,
+                f"reconfiguration at {where} failed: {res.failure}",
+                f"reconfiguration at {where}",
+                t1,
+            )
+        return None
+
+    def apply_time_faults(self, leg: int) -> Failure | None:
+        """Faults whose time has come (a time inside a stage acts when it ends)."""
+        while self.pending_time and float(self.pending_time[0].at_time) <= self.team.t + 1e-12:  # type: ignore[arg-type]
+            f = self.pending_time.pop(0)
+            why = self.fail_robots(f.robots, leg, f"t = {float(f.at_time):.3f} s")  # type: ignore[arg-type]
+            if why:
+                return why
+        return None
+
+    def _time_limit(self, leg: int) -> Failure:
+        return Failure(
+            "mission_time_limit",
+            self.team.t,
+            None,
+            (),
+            f"mission time limit {self.max_time:g} s reached before waypoint "
+            f"{self.waypoints[leg].label}",
+        )
+
+    def transport_leg(self, leg: int) -> Failure | None:
+        """Carry the object to waypoint ``leg``, pausing for timed faults (ch. 4)."""
+        team, wps, max_time = self.team, self.waypoints, self.max_time
+        name = f"transport {wps[leg - 1].label} -> {wps[leg].label}"
+        while True:
+            if max_time is not None and team.t >= max_time:
+                return self._time_limit(leg)
+            t_stop = float(self.pending_time[0].at_time) if self.pending_time else None  # type: ignore[arg-type]
+            if max_time is not None:
+                t_stop = max_time if t_stop is None else min(t_stop, max_time)
+            self.notify(name)
+            tr = self.transport(
+                team.polygon,
+                team.q,
+                wps[leg].position,
+                self._all_obstacles(),
+                robot_ids=list(team.ids),
+                t0=team.t,
+                t_stop=t_stop,
+            )
+            t1 = _end_time(tr, team.t)
+            self.stages.append(MissionStage("transport", leg, team.t, t1, tr, tuple(team.ids)))
+            self.events.extend(tr.events)
+            self.margins.update(tr)
+            team.polygon = tr.final_polygon
+            team.q = np.array(tr.final_robots, dtype=float)
+            team.t = t1
+            if tr.success:
+                if not _has_goal_event(tr):
+                    self.events.append(
+                        Event(
+                            "goal_reached",
+                            "mrs",
+                            team.t,
+                            detail={
+                                "waypoint": wps[leg].label,
+                                "centroid": team.polygon.centroid.tolist(),
+                            },
+                        )
+                    )
+                return None
+            if _paused(tr):
+                why = self.apply_time_faults(leg)
+                if why is not None:
+                    return why
+                if max_time is not None and team.t >= max_time - 1e-12:
+                    return self._time_limit(leg)
+                continue
+            return _wrap(tr.failure_record, f"{name} failed: {tr.failure}", name, team.t)
+
+    def execute(self) -> Failure | None:
+        """The stage sequence: faults at the start, then each leg and its faults."""
+        wps = self.waypoints
+        failure = self.fail_robots(
+            [k for f in self.by_waypoint.get(0, []) for k in f.robots],
+            0,
+            f"waypoint {wps[0].label}",
+        )
+        if failure is None:
+            failure = self.apply_time_faults(0)
+        for leg in range(1, len(wps)):
+            if failure is not None:
+                break
+            failure = self.transport_leg(leg)
+            if failure is None:
+                failure = self.fail_robots(
+                    [k for f in self.by_waypoint.get(leg, []) for k in f.robots],
+                    leg,
+                    f"waypoint {wps[leg].label}",
+                )
+            if failure is None:
+                failure = self.apply_time_faults(leg)
+            if failure is None and leg == len(wps) - 1:
+                self.reached_last = True
+        return failure
+
+
+def _wrap(inner: Failure | None, message: str, stage: str, t: float) -> Failure:
+    """A stage's failure record, restated for the mission (its message says where)."""
+    if inner is None:
+        return Failure("infeasible", t, None, (), message, stage=stage)
+    return Failure(inner.kind, inner.t, inner.robot, inner.obstacles, message, stage=stage)
+
+
+def _plain(v: Any) -> bool:
     return v is None or isinstance(v, str | int | float | bool | list | tuple)
 
 
