@@ -143,8 +143,10 @@ def fig_1_1(ctx: Context) -> FigureResult:
         fontsize=9,
     )
     ax.set_title("Fig. 1.1 - severe fault accommodation in MRS transportation", fontsize=11)
-    calls = _called_names("mrs_convex.mission:run_mission") | _called_names(
-        "mrs_convex.reposition:reconfigure"
+    calls = (
+        _called_names("mrs_convex.mission:run_mission")
+        | _called_names("mrs_convex.mission:_MissionRun")  # the stage sequence
+        | _called_names("mrs_convex.reposition:reconfigure")
     )
     names = [t.partition(":")[2] for *_, t in STAGES]
     chained = all(n in calls for n in names)
