@@ -68,7 +68,8 @@ _EXPORTS: dict[str, str] = {
     "SafetyResult": "safety",
     "run_campaign": "campaign",
     "generate_mission": "campaign",
-    "CampaignError": "campaign",
+    "CampaignError": "exceptions",
+    "CliError": "exceptions",
     "CampaignResult": "campaign",
     "run_mission": "mission",
     "MissionResult": "mission",
@@ -88,6 +89,8 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from .balance import BalanceDecision, RepositionQueue, plan_order, reposition_feasible
     from .events import Event
     from .exceptions import (
+        CampaignError,
+        CliError,
         DependencyError,
         InfeasibleError,
         InvalidInputError,

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
 from .geometry import as_point, as_points, convex_hull, hull_margin
+from .util import finite_or_none
 
 __all__ = [
     "BalanceDecision",
@@ -196,14 +197,10 @@ class BalanceDecision:
             "sign_tar": self.sign_tar,
             "neighbours": nb,
             "in_triangle": None if self.in_triangle is None else list(self.in_triangle),
-            "others_margin": _finite(self.others_margin),
-            "margin_before": _finite(self.margin_before),
-            "margin_after": _finite(self.margin_after),
+            "others_margin": finite_or_none(self.others_margin),
+            "margin_before": finite_or_none(self.margin_before),
+            "margin_after": finite_or_none(self.margin_after),
         }
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None
 
 
 def reposition_feasible(

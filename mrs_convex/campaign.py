@@ -55,8 +55,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .exceptions import InvalidInputError, MrsConvexError
+from .exceptions import CampaignError, InvalidInputError, MrsConvexError
 from .fileio import write_atomic
+from .util import jsonable
 
 __all__ = [
     "DEFAULT_DISTRIBUTION",
@@ -117,10 +118,6 @@ PHYSICS_ENGINES = ("none", "mujoco")
 MissionRunner = Callable[[Mapping[str, Any], bool], Mapping[str, Any]]
 #: A mission generator: (seed, index) -> mission spec (a JSON-able dict).
 MissionGenerator = Callable[[int, int], dict[str, Any]]
-
-
-class CampaignError(MrsConvexError, RuntimeError):
-    """A campaign could not run: missing Dask extra, unreachable scheduler, unusable DIR."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -477,20 +474,7 @@ _METRIC_DEFAULTS: dict[str, Any] = {
 
 def _clean(value: Any) -> Any:
     """JSON-able, deterministic form: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, Mapping):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        return round(v, 10) if math.isfinite(v) else None
-    return value
+    return jsonable(value, digits=10)
 
 
 def _spec_summary(spec: Mapping[str, Any]) -> dict[str, Any]:

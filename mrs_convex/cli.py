@@ -40,15 +40,11 @@ from pathlib import Path
 from typing import Any
 
 from . import fileio
-from .exceptions import InvalidInputError, MrsConvexError
+from .exceptions import CliError, InvalidInputError, MrsConvexError
 
 __all__ = ["SUBCOMMANDS", "build_parser", "load_object", "main", "write_atomic"]
 
 log = logging.getLogger(__name__)
-
-
-class CliError(Exception):
-    """A user-facing error of the command line (exit code 2)."""
 
 
 # -- helpers shared by the subcommands ---------------------------------------------------
@@ -484,24 +480,9 @@ def _add_simulate(sub: Any) -> None:
 
 def _json_clean(value: Any) -> Any:
     """JSON-able form of a log: numpy to Python, non-finite floats to None."""
-    import math
+    from .util import jsonable
 
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): _json_clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json_clean(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    return value
+    return jsonable(value)
 
 
 def _expected_stages(scenario: Any) -> int:

@@ -12,12 +12,18 @@ so ``except ValueError`` keeps working for callers that do not know the package.
      +-- InfeasibleError (ValueError)       the problem has no solution (too many robots, ...)
      +-- SolverError (RuntimeError)         a numerical backend failed or returned a wrong answer
      +-- MissionError (RuntimeError)        a simulated mission could not complete
- +-- DependencyError (ImportError)      an optional dependency (an extra) is not installed
+     +-- DependencyError (ImportError)      an optional dependency (an extra) is not installed
+     +-- CampaignError (RuntimeError)       a campaign could not run (Dask, scheduler, DIR)
+     +-- CliError                           a user-facing command-line error (exit code 2)
+
+Every exception class of the package lives here (other modules import them).
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "CampaignError",
+    "CliError",
     "DependencyError",
     "InfeasibleError",
     "InvalidInputError",
@@ -91,3 +97,11 @@ class DependencyError(MrsConvexError, ImportError):
     def __init__(self, message: str, extra: str | None = None) -> None:
         super().__init__(message)
         self.extra = extra
+
+
+class CampaignError(MrsConvexError, RuntimeError):
+    """A campaign could not run: missing Dask extra, unreachable scheduler, unusable DIR."""
+
+
+class CliError(MrsConvexError):
+    """A user-facing error of the command line (``mrs-convex`` exits with code 2)."""

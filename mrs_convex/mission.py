@@ -39,6 +39,7 @@ from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin
 from .params import FormationParams, IAPFParams, MotionParams, SafetyParams, check_step_budget
+from .util import check_obstacles, check_type, finite_or_none, obstacle_dict
 
 __all__ = [
     "Fault",
@@ -298,24 +299,24 @@ class MissionResult:
             "status": self.status,
             "failure": self.failure,
             "t_end": round(self.t_end, 6),
-            "goal_error": _finite_or_none(self.goal_error),
+            "goal_error": finite_or_none(self.goal_error),
             "goal_tol": self.goal_tol,
             "object": {"vertices": self.polygon.vertices.tolist()},
             "waypoints": [
                 {"label": w.label, "position": w.position.tolist()} for w in self.waypoints
             ],
-            "obstacles": [_obstacle_dict(o) for o in self.obstacles],
+            "obstacles": [obstacle_dict(o) for o in self.obstacles],
             "robot_ids": list(self.robot_ids),
             "initial_positions": self.initial_positions.tolist(),
             "survivors": list(self.survivors),
             "failed": list(self.failed),
-            "failed_obstacles": [_obstacle_dict(o) for o in self.failed_obstacles],
+            "failed_obstacles": [obstacle_dict(o) for o in self.failed_obstacles],
             "final_centroid": self.final_polygon.centroid.tolist(),
             "final_positions": self.final_positions.tolist(),
             "margins": {
-                "min_clearance": _finite_or_none(self.min_clearance),
-                "min_boundary_margin": _finite_or_none(self.min_boundary_margin),
-                "min_balance_margin": _finite_or_none(self.min_balance_margin),
+                "min_clearance": finite_or_none(self.min_clearance),
+                "min_boundary_margin": finite_or_none(self.min_boundary_margin),
+                "min_balance_margin": finite_or_none(self.min_balance_margin),
             },
             "unapplied_faults": [f.as_dict() for f in self.unapplied_faults],
             "failure_record": None
@@ -325,21 +326,6 @@ class MissionResult:
             "events": [e.as_dict() for e in self.events],
             "stages": [s.to_dict() for s in self.stages],
         }
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def _obstacle_dict(o: Obstacle) -> dict[str, Any]:
-    out: dict[str, Any] = {
-        "label": o.label,
-        "position": o.position.tolist(),
-        "radius": float(o.radius),
-    }
-    if o.failed_robot is not None:
-        out["failed_robot"] = int(o.failed_robot)
-    return out
 
 
 # -- validation -------------------------------------------------------------------------
@@ -385,19 +371,6 @@ def _check_faults(faults: Sequence[Fault], n: int, n_waypoints: int) -> tuple[Fa
                 f"0..{n_waypoints - 1}"
             )
     return tuple(faults)
-
-
-def _check_obstacles(obstacles: Sequence[Obstacle]) -> tuple[Obstacle, ...]:
-    obs = tuple(obstacles)
-    for i, o in enumerate(obs):
-        if not isinstance(o, Obstacle):
-            raise InvalidInputError(
-                f"obstacles[{i}] must be a geometry.Obstacle, got {type(o).__name__}"
-            )
-    labels = [o.label for o in obs]
-    if len(set(labels)) != len(labels):
-        raise InvalidInputError(f"obstacle labels must be unique, got {labels}")
-    return obs
 
 
 # -- margins ----------------------------------------------------------------------------
@@ -528,15 +501,11 @@ def run_mission(
     for name, value in (("waypoints", waypoints), ("faults", faults), ("obstacles", obstacles)):
         if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
             raise InvalidInputError(f"{name} must be a sequence, got {value!r}")
-    for name, value, cls in (
-        ("motion", motion, MotionParams),
-        ("formation", formation, FormationParams),
-        ("reposition", reposition, IAPFParams),
-        ("transport_params", transport_params, IAPFParams),
-        ("safety", safety, SafetyParams),
-    ):
-        if value is not None and not isinstance(value, cls):
-            raise InvalidInputError(f"{name} must be {cls.__name__} or None, got {value!r}")
+    check_type(motion, MotionParams, "motion")
+    check_type(formation, FormationParams, "formation")
+    check_type(reposition, IAPFParams, "reposition")
+    check_type(transport_params, IAPFParams, "transport_params")
+    check_type(safety, SafetyParams, "safety")
     if progress is not None and not callable(progress):
         raise InvalidInputError(f"progress must be a callable or None, got {progress!r}")
     if formation_kwargs is not None and not isinstance(formation_kwargs, Mapping):
@@ -551,7 +520,7 @@ def run_mission(
     ):
         raise InvalidInputError(f"goal_tol must be a finite number > 0 m, got {goal_tol!r}")
     wps = _as_waypoints(waypoints)
-    obs = _check_obstacles(obstacles)
+    obs = tuple(check_obstacles(obstacles))
     motion = motion or MotionParams()
     formation = formation or FormationParams()
     # Spots of a new formation must be reachable under the edge field (Eq. 3.10).

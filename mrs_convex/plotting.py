@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .events import Event
+from .exceptions import InvalidInputError
 from .fileio import atomic_path, write_atomic
 from .geometry import ConvexPolygon, Obstacle, angular_order
 
@@ -1172,7 +1173,7 @@ def animate_run(
     from PIL import Image
 
     if fps <= 0:
-        raise ValueError(f"fps must be positive, got {fps}")
+        raise InvalidInputError(f"fps must be positive, got {fps}")
     result = getattr(run, "result", run)
     sc = getattr(run, "scenario", None)
     r = sc.formation.r if sc is not None else 0.1
@@ -1184,7 +1185,7 @@ def animate_run(
     ]
     timeline = _mission_timeline(run)
     if not timeline:
-        raise ValueError("nothing to animate: the run has no simulated steps")
+        raise InvalidInputError("nothing to animate: the run has no simulated steps")
     n_frames = min(max_frames, len(timeline))
     picks = np.unique(np.linspace(0, len(timeline) - 1, n_frames).round().astype(int))
     states = [_frame_state(timeline[i][1], timeline[i][2], r) for i in picks]

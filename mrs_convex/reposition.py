@@ -65,7 +65,15 @@ from .sim.escape import EscapeChoice, EscapePolicy
 from .sim.loop import Command, MoverState, State, simulate
 from .sim.monitors import Balance, Boundary, Clearance
 from .sim.trajectory import TemporaryTarget, Trajectory
-from .util import finite_or_none, obstacle_dict
+from .util import (
+    check_obstacles,
+    check_robot_ids,
+    check_robot_number,
+    check_time,
+    check_type,
+    finite_or_none,
+    obstacle_dict,
+)
 
 __all__ = ["MoverController", "ReconfigurationResult", "RobotMove", "reconfigure"]
 
@@ -406,12 +414,6 @@ class ReconfigurationResult:
 # -- input checks ------------------------------------------------------------------------
 
 
-def _robot_number(value: Any, what: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InvalidInputError(f"{what} must be a robot number (int), got {value!r}")
-    return int(value)
-
-
 def _as_list(value: Any, what: str) -> list[Any]:
     """``list(value)`` for a sequence of things (not a string, mapping or array row)."""
     if value is None or isinstance(value, str | bytes | Mapping):
@@ -434,16 +436,11 @@ def _check_inputs(
         raise InvalidInputError(f"polygon must be a ConvexPolygon, got {type(polygon).__name__}")
     q = as_points(positions, "positions", allow_empty=False)
     n = q.shape[0]
-    ids = list(range(1, n + 1)) if robot_ids is None else _as_list(robot_ids, "robot_ids")
-    ids = [_robot_number(r, "robot_ids entry") for r in ids]
-    if len(ids) != n:
-        raise InvalidInputError(f"robot_ids has {len(ids)} entries for {n} rows of positions")
-    if len(set(ids)) != n:
-        raise InvalidInputError(f"robot_ids has repeated numbers: {ids}")
+    ids = list(check_robot_ids(robot_ids, n))
     if isinstance(failed, int | np.integer) and not isinstance(failed, bool):
         fl = [int(failed)]
     else:
-        fl = [_robot_number(k, "failed entry") for k in _as_list(failed, "failed")]
+        fl = [check_robot_number(k, "failed entry") for k in _as_list(failed, "failed")]
     for k in fl:
         if k not in ids:
             raise InvalidInputError(f"failed robot {k} does not exist; robots are {ids}")
@@ -455,14 +452,7 @@ def _check_inputs(
             f"only {len(survivors)} healthy robot(s) {survivors} remain after the faults of "
             f"{fl}; at least 3 are needed to balance the object (Sec. 3.1, n - m >= 3)"
         )
-    obs = [] if obstacles is None else _as_list(obstacles, "obstacles")
-    for o in obs:
-        if not isinstance(o, Obstacle):
-            raise InvalidInputError(f"obstacles must be geometry.Obstacle, got {o!r}")
-    labels = [o.label for o in obs] + [f"robot {k}" for k in ids]
-    if len(set(labels)) != len(labels):
-        dup = sorted({x for x in labels if labels.count(x) > 1})
-        raise InvalidInputError(f"obstacle labels collide with each other or a robot: {dup}")
+    obs = check_obstacles(obstacles, reserved=[f"robot {k}" for k in ids])
     inside = np.asarray(polygon.contains(q), dtype=bool)
     if not np.all(inside):
         k = ids[int(np.flatnonzero(~inside)[0])]
@@ -776,17 +766,11 @@ def reconfigure(
         formation = FormationParams().for_reconfiguration()  # margin = r, as in a mission
     iapf = IAPFParams() if iapf is None else iapf
     motion = MotionParams() if motion is None else motion
-    for name, value, cls in (
-        ("formation", formation, FormationParams),
-        ("iapf", iapf, IAPFParams),
-        ("motion", motion, MotionParams),
-    ):
-        if not isinstance(value, cls):
-            raise InvalidInputError(f"{name} must be {cls.__name__}, got {type(value).__name__}")
-    if safety is not None and not isinstance(safety, SafetyParams):
-        raise InvalidInputError(f"safety must be SafetyParams or None, got {type(safety).__name__}")
-    if isinstance(t0, bool) or not isinstance(t0, int | float) or not math.isfinite(t0):
-        raise InvalidInputError(f"t0 must be a finite number, got {t0!r}")
+    check_type(formation, FormationParams, "formation")
+    check_type(iapf, IAPFParams, "iapf")
+    check_type(motion, MotionParams, "motion")
+    check_type(safety, SafetyParams, "safety")
+    t0 = check_time(t0, "t0")  # type: ignore[assignment]
     q0, ids, fl, survivors, env = _check_inputs(
         polygon, positions, failed, obstacles, robot_ids, iapf
     )
@@ -880,7 +864,7 @@ def reconfigure(
     order = (
         sorted(survivors)
         if queue is None
-        else [_robot_number(r, "queue entry") for r in _as_list(queue, "queue")]
+        else [check_robot_number(r, "queue entry") for r in _as_list(queue, "queue")]
     )
     if sorted(order) != sorted(survivors):
         raise InvalidInputError(

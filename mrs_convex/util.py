@@ -138,7 +138,12 @@ def check_obstacles(
     labels = [o.label for o in obs] + list(reserved)
     dup = sorted({lab for lab in labels if labels.count(lab) > 1})
     if dup:
-        raise InvalidInputError(f"{what}: labels must be unique; repeated: {dup}")
+        raise InvalidInputError(
+            f"{what}: labels must be unique (and must not collide with a robot's label "
+            f"{list(reserved)[:3]}...); repeated: {dup}"
+            if reserved
+            else f"{what}: labels must be unique; repeated: {dup}"
+        )
     return obs
 
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from mrs_convex.fileio import atomic_path, write_atomic
+from mrs_convex.util import jsonable
 
 from .context import Context
 from .registry import REPORTED_EVENT_KINDS, FigureResult, FigureSpec, NotBuilt, all_specs
@@ -63,17 +64,8 @@ class RunSummary:
 
 
 def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, float):
-        return round(value, 6)
-    return value
+    """The package's JSON sanitiser, floats to 6 digits (the report's resolution)."""
+    return jsonable(value, digits=6)
 
 
 def event_dict(event: Any) -> dict[str, Any]:

@@ -330,7 +330,7 @@ def test_other_bad_input():
         reconfigure(SQUARE, START, None, targets=SPOTS)  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError, match="failed entry"):
         reconfigure(SQUARE, START, [4.0], targets=SPOTS)  # type: ignore[list-item]
-    with pytest.raises(InvalidInputError, match=r"obstacles must be geometry\.Obstacle"):
+    with pytest.raises(InvalidInputError, match=r"obstacles\[0\] must be a geometry\.Obstacle"):
         reconfigure(SQUARE, START, [4], [(3.0, 3.0)], targets=SPOTS)  # type: ignore[list-item]
     with pytest.raises(InvalidInputError, match="collide"):
         reconfigure(SQUARE, START, [4], [Obstacle("robot 2", [3.0, 3.0])], targets=SPOTS)

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import MrsConvexError
+from ..exceptions import InvalidInputError, MrsConvexError
 from ..formation import solve_formation
 from ..formation.problem import VERIFY_TOL, FormationProblem
 from ..geometry import ConvexPolygon, convex_hull
@@ -72,7 +72,9 @@ def random_instance(
         v = (poly.vertices - poly.centroid) * math.sqrt(target / poly.area)
         v = v + rng.uniform(-5, 5, size=2)
         return ConvexPolygon(v)
-    raise RuntimeError("could not draw a random polygon")  # pragma: no cover
+    raise InvalidInputError(  # pragma: no cover
+        f"could not draw a random polygon for {n_robots} robots"
+    )
 
 
 def _cvxpy_qp_solvers() -> list[str]:
