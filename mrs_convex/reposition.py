@@ -307,9 +307,11 @@ class ReconfigurationResult:
         ``FormationResult.to_dict()`` of the solve, or ``{"given": True}`` for explicit
         targets.
     planned_order, executed_order
-        Queue order and the order in which robots actually moved.
+        Queue order, and the order in which robots actually moved (deferrals change it):
+        ``executed_order == tuple(moves)``. A failed run's last entry is the robot whose
+        move failed (its :class:`RobotMove` has ``reached == False`` and the failure).
     moves
-        Thesis number -> :class:`RobotMove`, in executed order.
+        Thesis number -> :class:`RobotMove`, one per robot that moved, in executed order.
     events
         The narrative (fault, formation, assignment, deferred, local_minimum,
         temporary_target, escaped, reached, safety_*, failure).
@@ -965,7 +967,7 @@ def reconfigure(
         assignment=asg,
         formation=form_info,
         planned_order=rq.planned,
-        executed_order=tuple(rq.executed),
+        executed_order=tuple(moves),
         moves=moves,
         events=events,
         travel=travel,
