@@ -291,7 +291,7 @@ def _add_bench(sub: Any) -> None:
         "kind",
         nargs="?",
         default="all",
-        choices=["formation", "safety", "plan", "all", "campaign-memory"],
+        choices=["formation", "safety", "plan", "sim", "all", "campaign-memory"],
         help="what to benchmark (default: all = formation, safety and plan); campaign-memory: "
         "peak memory of a campaign at 10^3 and 10^5 trivial missions",
     )
@@ -301,6 +301,9 @@ def _add_bench(sub: Any) -> None:
         default=None,
         help="robot counts, e.g. 4,12 (plan: obstacle counts; campaign-memory: mission "
         "counts, e.g. 1000,100000)",
+    )
+    p.add_argument(
+        "--obstacles", type=_parse_int_list, default=None, help="sim: obstacle counts, e.g. 5,20"
     )
     p.add_argument("--instances", type=int, default=None, help="random instances per size")
     p.add_argument("--quick", action="store_true", help="small run (under a minute)")
@@ -328,7 +331,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
             sys.stdout.write(f"wrote {args.json}\n")
         return 0
     report = bench.run(
-        args.kind, sizes=args.sizes, instances=args.instances, quick=args.quick, seed=args.seed
+        args.kind,
+        sizes=args.sizes,
+        instances=args.instances,
+        quick=args.quick,
+        seed=args.seed,
+        obstacles=args.obstacles,
     )
     sys.stdout.write(bench.format_table(report) + "\n")
     if args.json:

@@ -263,3 +263,22 @@ def test_campaign_classifies_failures_by_kind() -> None:
     )
     with pytest.raises(InvalidInputError, match="unknown failure kind"):
         Failure("oops", 0.0, None)
+
+
+def test_bench_sim_rows_split_a_step_into_phases() -> None:
+    from mrs_convex import bench
+    from mrs_convex.sim.loop import PHASES
+
+    report = bench.run("sim", sizes=[4], obstacles=[3], instances=1, quick=True)
+    rows = report["rows"]
+    assert {(r["stage"], r["filter"]) for r in rows} == {
+        (s, f) for s in ("transport", "reposition") for f in (True, False)
+    }
+    for r in rows:
+        assert (r["n"], r["m"]) == (4, 3) and r["steps"] > 1
+        assert set(r["phases"]) == set(PHASES)
+        # the phases account for the step (the rest is the loop's own bookkeeping)
+        assert sum(r["phases"].values()) <= r["time"]["max"] * 1.05
+        assert r["rtf"] == pytest.approx(MotionParams().dt / r["time"]["median"])
+    table = bench.format_table(report)
+    assert "transport" in table and "RTF" in table

@@ -1,4 +1,4 @@
-"""Benchmark driver: ``mrs-convex bench formation|safety|plan|all``.
+"""Benchmark driver: ``mrs-convex bench formation|safety|plan|sim|all``.
 
 :func:`run` collects rows from the benchmarks of each kind and returns a report
 ``{"kind", "sizes", "instances", "quick", "seed", "rows", "notes", "environment"}``;
@@ -11,7 +11,10 @@ Benchmarks:
 * ``safety`` -- ``mrs_convex.bench.safety.bench_safety(sizes, instances, quick)``, if that
   module exists (it is optional: when it is missing, the report says so in ``notes``);
 * ``plan`` -- :func:`mrs_convex.bench.plan.bench_plan`: the escape planner's time per call
-  (``sizes`` are obstacle counts there, default 10 and 50).
+  (``sizes`` are obstacle counts there, default 10 and 50);
+* ``sim`` -- :func:`mrs_convex.bench.sim.bench_sim`: one kernel step split into its
+  phases and the real-time factor, robots x obstacles, filter on and off (not in
+  ``all``: it is its own question).
 
 Rows are dicts with at least ``kind``, ``method``, ``backend``, ``n``, ``time`` (a dict
 with ``median``, ``min``, ``max``, ``iqr``), ``ratio`` (same form), ``feasible_rate``
@@ -33,7 +36,7 @@ __all__ = ["KINDS", "format_table", "plot_report", "run"]
 
 log = logging.getLogger(__name__)
 
-KINDS = ("formation", "safety", "plan", "all")
+KINDS = ("formation", "safety", "plan", "sim", "all")
 
 _KNOWN_CVXPY_QP = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP")
 _KNOWN_QPSOLVERS = (
@@ -72,6 +75,7 @@ def run(
     instances: int | None = None,
     quick: bool = False,
     seed: int = 0,
+    obstacles: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark(s) of ``kind`` and return the report (JSON-able).
 
@@ -86,7 +90,9 @@ def run(
     quick
         Small, fast run (the formation part finishes in well under a minute).
     seed
-        Seed of the formation instances.
+        Seed of the formation (and sim) instances.
+    obstacles
+        Obstacle counts of the ``sim`` benchmark (default 5, 10, 20).
 
     Raises
     ------
@@ -127,6 +133,10 @@ def run(
 
         # for "all", sizes are robot counts of the other benchmarks: plan keeps its own
         rows += bench_plan(list(sizes) if sizes and kind == "plan" else None, instances, quick)
+    if kind == "sim":
+        from .sim import bench_sim
+
+        rows += bench_sim(sizes, obstacles, cases=instances, quick=quick, seed=seed)
     for row in rows:
         if row.get("skipped"):
             notes.append(f"{row.get('kind')} {row['method']} n={row['n']}: {row['skipped']}")
@@ -163,9 +173,14 @@ def format_table(report: dict[str, Any]) -> str:
     (``step/api``), the fast-path rate and the verified rate.
     """
     lines: list[str] = []
-    formation = [r for r in report["rows"] if r.get("kind") not in ("safety", "plan")]
+    formation = [r for r in report["rows"] if r.get("kind") not in ("safety", "plan", "sim")]
     safety = [r for r in report["rows"] if r.get("kind") == "safety"]
     plan = [r for r in report["rows"] if r.get("kind") == "plan"]
+    sim = [r for r in report["rows"] if r.get("kind") == "sim"]
+    if sim:
+        from .sim import format_sim_table
+
+        lines += format_sim_table(sim)
     if formation:
         lines += _formation_table(formation)
     if safety:
@@ -264,7 +279,8 @@ def plot_report(report: dict[str, Any]) -> Any:
         med = (r.get("time") or {}).get("median")
         if med is None or r.get("skipped"):
             continue
-        series.setdefault((r.get("kind", ""), r["method"]), []).append((int(r["n"]), float(med)))
+        method = r["method"] + (f" m={r['m']}" if "m" in r else "")
+        series.setdefault((r.get("kind", ""), method), []).append((int(r["n"]), float(med)))
     fig, ax = plt.subplots(figsize=(8, 5.5))
     for (kind, method), pts in sorted(series.items()):
         pts.sort()

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -45,6 +46,7 @@ from .monitors import Monitor
 from .trajectory import Trajectory
 
 __all__ = [
+    "PHASES",
     "Command",
     "Controller",
     "MoverState",
@@ -203,6 +205,7 @@ def simulate(
     escape: EscapePolicy | None = None,
     t0: float = 0.0,
     t_stop: float | None = None,
+    profile: dict[str, float] | None = None,
 ) -> Trajectory:
     """Run ``controller`` on ``source`` until the goal, ``t_stop``, a failure or the limit.
 
@@ -228,6 +231,10 @@ def simulate(
         Time of the first row, s.
     t_stop
         Time at which the run pauses (status ``"stopped"``), s, or ``None``.
+    profile
+        When given, wall time (s) is added to it per phase of the step: ``state``,
+        ``monitors``, ``forces``, ``escape``, ``filter``, ``recording`` (per-step appends
+        and the final arrays) and ``integrate`` (``mrs-convex bench sim`` reads it).
 
     Returns
     -------
@@ -243,19 +250,33 @@ def simulate(
     prev_safety = "ok"
     robot = controller.robot
     zero: FloatArray | None = None
+    prof = profile
+    clock = time.perf_counter
+    if prof is not None:
+        for key in PHASES:
+            prof.setdefault(key, 0.0)
+        tp = clock()
     k = 0
     while True:
         t = t0 + k * dt
         state = source.state()
         point = controller.point(state)
+        if prof is not None:
+            tp = _lap(prof, "state", tp)
         values = [m.measure(state.positions, state.centroid) for m in monitors]
+        if prof is not None:
+            tp = _lap(prof, "monitors", tp)
         # -- reaching final / temporary target (Sec. 3.6) ---------------------------------
         if reaching_target_condition(point, real_goal, motion.goal_tol):
             status = "reached"
         elif escape is not None:
             escape.check_escaped(t, state, events)
         active = escape.active if escape is not None else real_goal
+        if prof is not None:
+            tp = _lap(prof, "escape", tp)
         cmd = controller.command(state, active)
+        if prof is not None:
+            tp = _lap(prof, "forces", tp)
         # -- invariants: a fatal monitor below its limit ends the run ------------------------
         if status is None:
             failure = _fatal(monitors, values, state, t)
@@ -264,6 +285,8 @@ def simulate(
             # A new temporary target acts from the next step: this row keeps the trapped
             # forces and their command (point b of Fig. 3.9 / 4.3; c is the next row).
             _, failure = escape.check_trapped(t, state, cmd.total, events)
+        if prof is not None:
+            tp = _lap(prof, "escape", tp)
         if status is None and failure is None and t_stop is not None and t >= t_stop - 1e-12:
             status = "stopped"
         if status is None and failure is None and k >= max_steps:
@@ -288,6 +311,8 @@ def simulate(
                 events.append(Event(kind, robot, t, (), {"reason": res.reason or ""}))
                 logger.info("%s: safety %s at t=%.3f s: %s", robot, s_status, t, res.reason)
             prev_safety = s_status
+        if prof is not None:
+            tp = _lap(prof, "filter", tp)
         if ended:  # the row that ends the run: nothing is integrated from it
             if zero is None:
                 zero = np.zeros_like(np.asarray(nominal, dtype=float))
@@ -308,6 +333,8 @@ def simulate(
         rec.correction.append(s_corr)
         rec.qp_time.append(s_time)
         rec.status.append(s_status)
+        if prof is not None:
+            tp = _lap(prof, "recording", tp)
         if failure is not None:
             status = "failed"
             events.append(failure.event())
@@ -320,8 +347,25 @@ def simulate(
         if status is not None:
             break
         source.advance(command, dt)
+        if prof is not None:
+            tp = _lap(prof, "integrate", tp)
         k += 1
-    return _trajectory(controller, rec, monitors, events, escape, status, failure, safety)
+    if prof is not None:
+        tp = clock()
+    traj = _trajectory(controller, rec, monitors, events, escape, status, failure, safety)
+    if prof is not None:
+        _lap(prof, "recording", tp)
+    return traj
+
+
+#: The phases of a step that ``simulate(..., profile=...)`` times.
+PHASES = ("state", "monitors", "escape", "forces", "filter", "recording", "integrate")
+
+
+def _lap(prof: dict[str, float], key: str, since: float) -> float:
+    now = time.perf_counter()
+    prof[key] += now - since
+    return now
 
 
 def _n(escape: EscapePolicy | None) -> int:
