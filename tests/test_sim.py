@@ -282,3 +282,15 @@ def test_bench_sim_rows_split_a_step_into_phases() -> None:
         assert r["rtf"] == pytest.approx(MotionParams().dt / r["time"]["median"])
     table = bench.format_table(report)
     assert "transport" in table and "RTF" in table
+
+
+def test_balance_monitor_equals_support_margin_exactly() -> None:
+    from mrs_convex.balance import support_margin
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        supports = rng.uniform(-2, 2, size=(int(rng.integers(2, 9)), 2))
+        c = rng.uniform(-1, 1, size=2)
+        mon = Balance(supports, [0], [1])
+        for q in rng.uniform(-4, 4, size=(20, 2)):
+            assert mon.measure(q[None], c) == support_margin(c, np.vstack([supports, q]))

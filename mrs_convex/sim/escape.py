@@ -31,7 +31,6 @@ every step of the run while the goal is unchanged, and reset when it changes.
 from __future__ import annotations
 
 import logging
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
@@ -95,18 +94,26 @@ class DisplacementStall:
     def __init__(self, motion: MotionParams) -> None:
         self.half = max(1, round(0.5 * motion.stall_time / motion.dt))
         self.limit = 0.5 * motion.stall_dist
-        self.window: deque[FloatArray] = deque(maxlen=2 * self.half)
+        size = 2 * self.half
+        self._buf = np.zeros((size, 2))  # a ring buffer: no per-step list-to-array copy
+        self._order = np.arange(size)
+        self._next = 0
+        self._count = 0
 
     def update(self, point: FloatArray, goal: FloatArray) -> bool:
-        self.window.append(np.array(point, dtype=float))
-        if len(self.window) < 2 * self.half:
+        size = self._buf.shape[0]
+        self._buf[self._next] = point
+        self._next = (self._next + 1) % size
+        self._count = min(self._count + 1, size)
+        if self._count < size:
             return False
-        w = np.asarray(self.window)
+        w = self._buf[(self._order + self._next) % size]  # oldest first
         shift = w[self.half :].mean(axis=0) - w[: self.half].mean(axis=0)
         return float(np.linalg.norm(shift)) < self.limit
 
     def reset(self) -> None:
-        self.window.clear()
+        self._next = 0
+        self._count = 0
 
 
 #: The stall rules by name.

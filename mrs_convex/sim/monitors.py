@@ -218,8 +218,17 @@ class Balance(Monitor):
         self.supports = as_points(supports, "supports")
         self.rows = np.asarray(rows, dtype=np.intp)
         self.robot_ids = list(robot_ids)
+        self._hull: _FixedHull | None = None
+        self._c: tuple[float, float] | None = None
 
     def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
+        if self.rows.size == 1:
+            c = (float(centroid[0]), float(centroid[1]))
+            if self._c != c:  # the hull of the fixed supports, measured from c, once
+                self._hull, self._c = _FixedHull.build(self.supports, c), c
+            if self._hull is not None:
+                q = positions[self.rows[0]]
+                return self._hull.depth_with(float(q[0]), float(q[1]))
         return support_margin(centroid, np.vstack([self.supports, positions[self.rows]]))
 
     def explain(
@@ -239,3 +248,95 @@ class Balance(Monitor):
 
 def _at(t: float | None) -> str:
     return "" if t is None else f" at t={t:.3f} s"
+
+
+class _FixedHull:
+    """conv(S + {q}) for fixed supports S and one moving point q, measured from c.
+
+    The value is :func:`balance.support_margin` ``(c, S + [q])`` (the same per-edge
+    expressions in the same floating-point operations), without rebuilding the hull each
+    step: the hull H of S (counter-clockwise, collinear points dropped) and each edge's
+    inward distance of c are computed once; at each step the edges of H that q sees
+    (q strictly to their right) form one chain, which conv(S + {q}) replaces by the two
+    edges H[i0] -> q -> H[i1 + 1]. A q that sees no edge lies in conv(S): the depth is
+    that of H.
+    """
+
+    def __init__(self, hull: list[tuple[float, float]], c: tuple[float, float]) -> None:
+        self.c = c
+        self.h = hull
+        k = len(hull)
+        self.hx = np.array([p[0] for p in hull])
+        self.hy = np.array([p[1] for p in hull])
+        self.ex = np.roll(self.hx, -1) - self.hx
+        self.ey = np.roll(self.hy, -1) - self.hy
+        self.inside = [_edge_inside(hull[i], hull[(i + 1) % k], c) for i in range(k)]
+        self.outside = [_edge_outside(hull[i], hull[(i + 1) % k], c) for i in range(k)]
+        self.depth = _depth(self.inside, self.outside)
+
+    @classmethod
+    def build(cls, supports: FloatArray, c: tuple[float, float]) -> _FixedHull | None:
+        pts = sorted({(float(x), float(y)) for x, y in supports})
+        if len(pts) < 3:
+            return None
+        hull = _monotone_chain(pts)
+        return cls(hull, c) if len(hull) >= 3 else None
+
+    def depth_with(self, qx: float, qy: float) -> float:
+        cross = self.ex * (qy - self.hy) - self.ey * (qx - self.hx)
+        seen = cross < 0.0
+        if not seen.any():
+            return self.depth
+        k = len(self.h)
+        idx = np.flatnonzero(seen)
+        # the seen edges are one cyclic run: find its first and last edge
+        starts = idx[~seen[(idx - 1) % k]]
+        ends = idx[~seen[(idx + 1) % k]]
+        if starts.size != 1 or ends.size != 1:  # pragma: no cover - not convex position
+            return math.nan
+        i0, i1 = int(starts[0]), int(ends[0])
+        a, b, q = self.h[i0], self.h[(i1 + 1) % k], (qx, qy)
+        keep = ~seen
+        inside = [self.inside[i] for i in np.flatnonzero(keep)]
+        outside = [self.outside[i] for i in np.flatnonzero(keep)]
+        inside += [_edge_inside(a, q, self.c), _edge_inside(q, b, self.c)]
+        if min(inside) >= 0.0:
+            return min(inside)
+        outside += [_edge_outside(a, q, self.c), _edge_outside(q, b, self.c)]
+        return _depth(inside, outside)
+
+
+def _monotone_chain(pts: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Andrew's monotone chain (as in ``balance.support_margin``), counter-clockwise."""
+
+    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple[float, float]] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0.0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
+            upper.pop()
+        upper.append(p)
+    return lower[:-1] + upper[:-1]
+
+
+def _edge_inside(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
+    ex, ey = b[0] - a[0], b[1] - a[1]
+    return (ex * (c[1] - a[1]) - ey * (c[0] - a[0])) / math.sqrt(ex * ex + ey * ey)
+
+
+def _edge_outside(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
+    ex, ey = b[0] - a[0], b[1] - a[1]
+    ln2 = ex * ex + ey * ey
+    t = min(1.0, max(0.0, ((c[0] - a[0]) * ex + (c[1] - a[1]) * ey) / ln2))
+    return math.hypot(c[0] - a[0] - t * ex, c[1] - a[1] - t * ey)
+
+
+def _depth(inside: list[float], outside: list[float]) -> float:
+    m = min(inside)
+    return m if m >= 0.0 else -min(outside)
