@@ -252,7 +252,10 @@ class RobotMove:
             "min_clearance": finite_or_none(float(np.min(self.clearance))),
             "min_boundary": float(np.min(self.boundary)),
             "min_balance": finite_or_none(float(np.min(self.balance))),
-            "failure": None if self.failure_record is None else self.failure_record.as_dict(),
+            "failure": self.failure,
+            "failure_record": None
+            if self.failure_record is None
+            else self.failure_record.as_dict(),
             "robot_ids": list(self.robot_ids),
         }
         if arrays:

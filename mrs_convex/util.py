@@ -1,4 +1,4 @@
-"""One copy of each small helper the stages share (a leaf module).
+"""One copy of each small helper the stages share (imports only exceptions, geometry).
 
 * :func:`jsonable` -- the JSON sanitiser of every log: numpy to Python, tuples to lists,
   non-finite floats to ``None`` (optionally rounded);
@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .exceptions import InvalidInputError
+from .geometry import Obstacle
 
 __all__ = [
     "check_obstacles",
@@ -118,8 +119,6 @@ def check_obstacles(
     obstacles: Any, what: str = "obstacles", *, reserved: Sequence[str] = ()
 ) -> list[Any]:
     """A list of ``geometry.Obstacle`` with unique labels (none of them in ``reserved``)."""
-    from .geometry import Obstacle  # geometry imports numpy only; kept lazy for leafness
-
     if obstacles is None:
         return []
     if isinstance(obstacles, str | bytes | Mapping):
