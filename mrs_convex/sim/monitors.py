@@ -109,8 +109,9 @@ class Clearance(Monitor):
         self.robot_ids = list(robot_ids)
 
     def _dist(self, positions: FloatArray) -> FloatArray:
-        q = positions[self.rows]
-        return np.linalg.norm(q[:, None, :] - self.obstacles[None, :, :], axis=-1)
+        diff = positions[self.rows][:, None, :] - self.obstacles[None, :, :]
+        # = np.linalg.norm(diff, axis=-1), the same operations without its overhead
+        return np.sqrt(np.add.reduce(diff * diff, axis=-1))
 
     def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
         if self.obstacles.shape[0] == 0:
@@ -163,6 +164,8 @@ class Boundary(Monitor):
         self.c0 = polygon.centroid.copy()
         self.rows = np.asarray(rows, dtype=np.intp)
         self.robot_ids = list(robot_ids)
+        self._nt = polygon.inward_normals.T  # ConvexPolygon.signed_distances, unvalidated
+        self._off = polygon.offsets
 
     def _distances(self, positions: FloatArray, centroid: FloatArray) -> FloatArray:
         q = positions[self.rows]
@@ -172,12 +175,12 @@ class Boundary(Monitor):
         return np.atleast_1d(np.asarray(self.polygon.boundary_distance(q), dtype=float))
 
     def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
-        if self.rows.size == 1:  # the common case: one mover, the exact former call
+        if self.rows.size == 1:  # one mover: polygon.boundary_distance(q), same operations
             shift = centroid - self.c0
             q = positions[self.rows[0]]
-            if np.any(shift != 0.0):
+            if shift[0] != 0.0 or shift[1] != 0.0:
                 q = q - shift
-            return float(self.polygon.boundary_distance(q))
+            return float(np.min(q[None, :] @ self._nt - self._off))
         return float(np.min(self._distances(positions, centroid)))
 
     def explain(
