@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from .context import Context
-from .registry import Checks, require
+from .registry import Checks
+from .runs import formation_run
 
 __all__ = ["check_formation", "formation_run", "shoelace"]
 
@@ -21,20 +21,6 @@ def shoelace(vertices: np.ndarray) -> tuple[float, np.ndarray]:
     a = 0.5 * float(np.sum(cross))
     c = np.array([np.sum((x + x1) * cross), np.sum((y + y1) * cross)]) / (6.0 * a)
     return a, c
-
-
-def formation_run(ctx: Context, name: str) -> Any:
-    """Run the formation scenario ``name`` through the package (memoised per run).
-
-    Returns the :class:`mrs_convex.scenario.ScenarioRun`; ``.formation`` is the
-    ``FormationResult`` (row i = robot i + 1), ``.polygon`` the object.
-    """
-    require("mrs_convex.formation", "solve_formation")
-    scenario_mod = require("mrs_convex.scenario", "run_scenario")
-    sc = ctx.load_scenario(name)
-    if sc.kind != "formation":
-        raise ValueError(f"{name}.toml: expected kind = 'formation', got {sc.kind!r}")
-    return ctx.memo(f"formation:{name}", lambda: scenario_mod.run_scenario(sc))
 
 
 def check_formation(checks: Checks, run: Any, n_robots: int, k_vertices: int) -> None:

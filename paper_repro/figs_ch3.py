@@ -22,76 +22,20 @@ formation once.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 
-from .common import formation_run
 from .context import Context
 from .registry import Checks, FigureResult, figure, require
+from .runs import BASE_FORMATION, formation_run, reconfiguration_run, scenario_run
 
 __all__ = ["BASE_FORMATION", "reconfiguration_run"]
-
-#: Which chapter-2 formation each reconfiguration starts from (``robots.count`` in the file).
-BASE_FORMATION: dict[str, str] = {
-    "fig_3_8": "fig_2_4",
-    "fig_3_11": "fig_2_5",
-    "fig_3_12": "fig_2_6",
-}
 
 _FORCE_COLOR = "#1f3b73"
 
 
 # -- runs ---------------------------------------------------------------------------------
-
-
-def reconfiguration_run(ctx: Context, key: str) -> Any:
-    """The run of reconfiguration scenario ``key`` (memoised as ``"run:<key>"``).
-
-    For the figures of :data:`BASE_FORMATION` the file says ``robots.count = n`` on the
-    object of the chapter-2 figure; the start is that figure's optimal formation, taken
-    from its (memoised) solve so that both figures show the same robots. Anything else
-    runs as written.
-
-    Returns
-    -------
-    mrs_convex.scenario.ScenarioRun
-        ``.result`` is the ``ReconfigurationResult`` (``final_positions`` row i = robot
-        i + 1, ``failed``, ``failed_obstacles``, ``moves``, ``events``, ...), ``.obstacles``
-        the environment obstacles followed by the failed robots.
-    """
-    scenario = require("mrs_convex.scenario", "run_scenario")
-    require("mrs_convex.reposition", "reconfigure")
-    sc = ctx.load_scenario(key)
-    if sc.kind != "reconfiguration":
-        raise ValueError(f"{key}.toml: expected kind = 'reconfiguration', got {sc.kind!r}")
-
-    def compute() -> Any:
-        s = sc
-        base = BASE_FORMATION.get(key)
-        if base is not None and sc.robots is None:
-            form = formation_run(ctx, base)
-            same = form.polygon.k == sc.polygon.k and np.allclose(
-                form.polygon.vertices, sc.polygon.vertices
-            )
-            if not same or form.scenario.n_robots != sc.n_robots:
-                raise ValueError(
-                    f"{key}.toml must use the object and robot count of {base}.toml "
-                    "(it starts from that formation)"
-                )
-            q = np.array(form.formation.positions, dtype=float)
-            s = dataclasses.replace(sc, robots=q, n_robots=None)
-        return scenario.run_scenario(s)
-
-    return ctx.memo(f"run:{key}", compute)
-
-
-def _simple_run(ctx: Context, key: str) -> Any:
-    scenario = require("mrs_convex.scenario", "run_scenario")
-    require("mrs_convex.reposition", "reconfigure")
-    sc = ctx.load_scenario(key)
-    return ctx.memo(f"run:{key}", lambda: scenario.run_scenario(sc))
 
 
 def _index(move: Any, t: float) -> int:
@@ -151,7 +95,7 @@ def _local_minimum_figure(ctx: Context, key: str, letter: str) -> tuple[Any, Any
     """Shared drawing of Fig. 3.2/3.3; returns (figure, run, measured values)."""
     plotting = require("mrs_convex.plotting", "draw_force_magnitude", "draw_obstacles")
     iapf = require("mrs_convex.iapf", "robot_forces")
-    run = _simple_run(ctx, key)
+    run = scenario_run(ctx, key, None)
     sc, res = run.scenario, run.result
     mover = int(res.executed_order[0]) if res.executed_order else 1
     move = res.moves[mover]
@@ -445,7 +389,7 @@ def _balance_figure(ctx: Context, key: str, number: str, letter: str) -> tuple[A
     plotting = require("mrs_convex.plotting", "draw_object", "draw_robots")
     balance = require("mrs_convex.balance", "reposition_feasible")
     geometry = require("mrs_convex.geometry", "convex_hull", "hull_margin")
-    run = _simple_run(ctx, key)
+    run = scenario_run(ctx, key, None)
     sc, res = run.scenario, run.result
     poly = sc.polygon
     c_o = poly.centroid

@@ -18,7 +18,6 @@ Table 4.1 / 5.1, safety off) and the checks read the narrated events off the res
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -26,82 +25,16 @@ from typing import Any
 import numpy as np
 
 from .context import Context
-from .registry import Checks, FigureResult, NotBuilt, figure, require
+from .registry import Checks, FigureResult, figure, require
+from .runs import BASE_RECONFIGURATION, mission_run, transport_run
 
 __all__ = ["BASE_RECONFIGURATION", "mission_run", "transport_run"]
-
-#: The chapter-3 reconfiguration whose final formation each transport figure starts from.
-BASE_RECONFIGURATION: dict[str, str] = {
-    "fig_4_2": "fig_3_8",
-    "fig_4_4": "fig_3_11",
-    "fig_4_5": "fig_3_12",
-}
 
 #: Fraction of the leg's peak |F| below which the resultant counts as "~0" at a trap.
 _NEAR_ZERO = 0.05
 
 
 # -- runs ---------------------------------------------------------------------------------
-
-
-def transport_run(ctx: Context, key: str) -> Any:
-    """The transport run of figure ``key`` (memoised as ``"run:<key>"``).
-
-    The scenario file gives the object (that of the chapter-3 figure), the robot count,
-    the failed robots, the obstacles, the waypoints and Table 4.1; the robots' positions
-    are the final positions of the chapter-3 reconfiguration
-    (:data:`BASE_RECONFIGURATION`), taken from its memoised run.
-
-    Returns
-    -------
-    mrs_convex.scenario.ScenarioRun
-        ``.result`` is the ``TransportResult``; ``.obstacles`` the environment obstacles
-        followed by the failed robots.
-    """
-    scenario = require("mrs_convex.scenario", "run_scenario")
-    require("mrs_convex.transport", "transport")
-    sc = ctx.load_scenario(key)
-    if sc.kind != "transport":
-        raise ValueError(f"{key}.toml: expected kind = 'transport', got {sc.kind!r}")
-    base = BASE_RECONFIGURATION[key]
-
-    def compute() -> Any:
-        try:
-            from .figs_ch3 import reconfiguration_run
-        except ImportError as exc:  # pragma: no cover - the chapter-3 module is missing
-            raise NotBuilt(f"the chapter-3 runs are not available ({exc})") from exc
-        rec = reconfiguration_run(ctx, base).result
-        if not rec.success:
-            raise NotBuilt(f"the {base} reconfiguration did not complete: {rec.failure}")
-        n = len(rec.robot_ids)
-        same = sc.polygon.k == rec.polygon.k and np.allclose(
-            sc.polygon.vertices, rec.polygon.vertices
-        )
-        if not same or sc.robot_count != n or set(sc.failed) != set(rec.failed):
-            raise ValueError(
-                f"{key}.toml must use the object, robot count and failed robots of "
-                f"{base}.toml (it starts from that run's final formation)"
-            )
-        if list(rec.robot_ids) != list(range(1, n + 1)):
-            raise ValueError(f"{base}: robot rows are not 1..{n}: {rec.robot_ids}")
-        q = np.array(rec.final_positions, dtype=float)
-        return scenario.run_scenario(dataclasses.replace(sc, robots=q, n_robots=None))
-
-    return ctx.memo(f"run:{key}", compute)
-
-
-def mission_run(ctx: Context, key: str = "fig_5_1", *, safety: bool | None = None) -> Any:
-    """The mission of scenario ``key`` (memoised as ``"run:<key>"``, or ``"run:<key>:safe"``).
-
-    ``safety`` overrides the file's safety switch (``None`` keeps it).
-    """
-    scenario = require("mrs_convex.scenario", "run_scenario")
-    require("mrs_convex.mission", "run_mission")
-    sc = ctx.load_scenario(key)
-    if sc.kind != "mission":
-        raise ValueError(f"{key}.toml: expected kind = 'mission', got {sc.kind!r}")
-    memo_key = f"run:{key}" + (":safe" if safety else "")
-    return ctx.memo(memo_key, lambda: scenario.run_scenario(sc, safety=safety))
 
 
 # -- reading a transport leg --------------------------------------------------------------
