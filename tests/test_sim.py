@@ -86,6 +86,7 @@ def test_constant_velocity_through_the_filter_has_every_field() -> None:
         "t": (T,),
         "positions": (T, 1, 2),
         "centroid": (T, 2),
+        "heading": (T,),
         "goal": (T, 2),
         "nominal": (T, 2),
         "command": (T, 2),

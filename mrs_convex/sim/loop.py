@@ -29,7 +29,6 @@ changes to ``"relaxed"`` or ``"hold"``.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -40,7 +39,7 @@ from numpy.typing import NDArray
 
 from ..events import Event, Failure, RobotId
 from ..iapf import reaching_target_condition
-from ..params import MotionParams
+from ..params import MotionParams, check_step_budget
 from .escape import EscapePolicy
 from .monitors import Monitor
 from .trajectory import Trajectory
@@ -64,10 +63,22 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class State:
-    """The team at one instant: every robot's position (n, 2) and the object's centroid."""
+    """The team at one instant.
+
+    Attributes
+    ----------
+    positions
+        (n, 2) every robot's position, m.
+    centroid
+        (2,) the object's centroid c_o, m.
+    heading
+        The object's rotation from its start pose, rad (0 for the thesis's translating
+        object; a physics engine's state source reports the yaw it simulates).
+    """
 
     positions: FloatArray
     centroid: FloatArray
+    heading: float = 0.0
 
 
 class StateSource(Protocol):
@@ -169,10 +180,12 @@ class Controller(Protocol):
 def step_limit(motion: MotionParams) -> int:
     """Number of steps a run may take before it fails on ``motion.max_time``.
 
-    ``ceil(max_time / dt - 1e-9)``: a ``max_time`` that is a whole number of steps
-    (up to rounding of the division) gives exactly that many steps, T = limit + 1 rows.
+    ``ceil(max_time / dt - 1e-9)`` (:func:`params.check_step_budget`, the one rule that
+    ``MotionParams`` also checks against ``max_steps``): a ``max_time`` that is a whole
+    number of steps (up to rounding of the division) gives exactly that many steps,
+    T = limit + 1 rows.
     """
-    return math.ceil(motion.max_time / motion.dt - 1e-9)
+    return check_step_budget(motion.max_time, motion.dt, motion.max_steps, "motion.max_time")
 
 
 class _Recorder:
@@ -182,6 +195,7 @@ class _Recorder:
         self.t: list[float] = []
         self.positions: list[FloatArray] = []
         self.centroid: list[FloatArray] = []
+        self.heading: list[float] = []
         self.goal: list[FloatArray] = []
         self.nominal: list[FloatArray] = []
         self.command: list[FloatArray] = []
@@ -321,6 +335,7 @@ def simulate(
         rec.t.append(t)
         rec.positions.append(state.positions)
         rec.centroid.append(state.centroid)
+        rec.heading.append(state.heading)
         rec.goal.append(np.array(active, dtype=float))
         rec.nominal.append(nominal)
         rec.command.append(command)
@@ -402,6 +417,7 @@ def _trajectory(
         t=arr(rec.t),
         positions=arr(rec.positions),
         centroid=arr(rec.centroid),
+        heading=arr(rec.heading),
         goal=arr(rec.goal),
         nominal=arr(rec.nominal),
         command=arr(rec.command),

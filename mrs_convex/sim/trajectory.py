@@ -13,6 +13,7 @@ name                      shape            meaning
 ``t``                     (T,)             simulated time, s
 ``positions``             (T, n, 2)        every robot of the team (rows = ``robot_ids``), m
 ``centroid``              (T, 2)           the object's centroid c_o, m
+``heading``               (T,)             the object's rotation from its start, rad
 ``goal``                  (T, 2)           the active goal (real or temporary), m
 ``nominal``               (T, d)           the controller's command (IAPF, capped), m/s
 ``command``               (T, d)           the command integrated (filtered), m/s
@@ -212,7 +213,7 @@ class Trajectory:
         Who the run's events name (a thesis number, or ``"mrs"``).
     robot_ids
         Thesis numbers of the rows of ``positions``.
-    t, positions, centroid, goal, nominal, command, total, forces, values
+    t, positions, centroid, heading, goal, nominal, command, total, forces, values
         Per-step arrays (module docstring).
     limits
         Each monitor's limit: ``margin(name) = values[name] - limits[name]``.
@@ -238,6 +239,7 @@ class Trajectory:
     t: FloatArray
     positions: FloatArray
     centroid: FloatArray
+    heading: FloatArray
     goal: FloatArray
     nominal: FloatArray
     command: FloatArray
@@ -342,6 +344,7 @@ class Trajectory:
             "t": self.t,
             "positions": self.positions,
             "centroid": self.centroid,
+            "heading": self.heading,
             "goal": self.goal,
             "nominal": self.nominal,
             "command": self.command,
