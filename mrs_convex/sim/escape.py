@@ -94,21 +94,25 @@ class DisplacementStall:
     def __init__(self, motion: MotionParams) -> None:
         self.half = max(1, round(0.5 * motion.stall_time / motion.dt))
         self.limit = 0.5 * motion.stall_dist
-        size = 2 * self.half
-        self._buf = np.zeros((size, 2))  # a ring buffer: no per-step list-to-array copy
-        self._order = np.arange(size)
+        self.size = 2 * self.half
+        # Each point is written twice, at i and i + size, so the window (oldest first) is
+        # always the contiguous view buf[next : next + size]: no per-step copy.
+        self._buf = np.zeros((2 * self.size, 2))
         self._next = 0
         self._count = 0
 
     def update(self, point: FloatArray, goal: FloatArray) -> bool:
-        size = self._buf.shape[0]
-        self._buf[self._next] = point
-        self._next = (self._next + 1) % size
+        size, half = self.size, self.half
+        i = self._next
+        self._buf[i] = point
+        self._buf[i + size] = point
+        self._next = (i + 1) % size
         self._count = min(self._count + 1, size)
         if self._count < size:
             return False
-        w = self._buf[(self._order + self._next) % size]  # oldest first
-        shift = w[self.half :].mean(axis=0) - w[: self.half].mean(axis=0)
+        w = self._buf[self._next : self._next + size]
+        # = w[half:].mean(axis=0) - w[:half].mean(axis=0), without np.mean's overhead
+        shift = np.add.reduce(w[half:], axis=0) / half - np.add.reduce(w[:half], axis=0) / half
         return float(np.linalg.norm(shift)) < self.limit
 
     def reset(self) -> None:
