@@ -21,7 +21,10 @@
    stall over ``motion.stall_time``) triggers the four steps of Sec. 3.4
    (``iapf.choose_temporary_target``); the *reaching-temporary-target condition*
    (``motion.temp_tol``) restores the real target; the *reaching-final-target condition*
-   (``motion.goal_tol``) ends the move and the next robot in the queue starts.
+   (``motion.goal_tol``) ends the move and the next robot in the queue starts. The move
+   runs on the simulation kernel (:func:`mrs_convex.sim.simulate` with a
+   :class:`MoverController`, a :class:`~mrs_convex.sim.MoverState`, the clearance,
+   boundary and balance monitors and the ``"progress"`` stall rule).
 
 When ``safety`` is given and enabled, every IAPF command goes through
 ``safety.SafetyFilter.filter_mover`` (with the other supports, so the balance cone is

@@ -598,7 +598,10 @@ def transport(
 ) -> TransportResult:
     """Carry the object as one rigid body to ``goal`` (thesis ch. 4).
 
-    Every step (explicit Euler, ``motion.dt``):
+    The leg runs on the simulation kernel (:func:`mrs_convex.sim.simulate` with a
+    :class:`RigidBodyController`, a :class:`~mrs_convex.sim.RigidBodyState`, the
+    clearance monitor and the ``"displacement"`` stall rule). Every step (explicit Euler,
+    ``motion.dt``):
 
     1. F_object = k_att (c_d - c_o) + sum_i F_rep,h_i(q_h_i), Eq. 4.1-4.3, with rho_att
        of Eq. 4.2 measured from each robot to its own spot at the active goal
@@ -610,16 +613,17 @@ def transport(
 
     Conditions checked at every step, in this order:
 
-    * reaching the final target: |c_o - goal| < ``motion.goal_tol`` -> ``goal_reached``;
-    * reaching the temporary target: |c_o - c_temp| < ``motion.temp_tol`` -> ``escaped``
-      and the real goal is restored;
+    * reaching the final target: |c_o - goal| <= ``motion.goal_tol`` -> ``goal_reached``;
+    * reaching the temporary target: |c_o - c_temp| <= ``motion.temp_tol`` -> ``escaped``
+      (naming the involved obstacles) and the real goal is restored;
     * collision: a robot closer than rho_c to an obstacle centre -> failure;
     * local minimum (Sec. 3.6 applied to the MRS), away from the real goal: either
       |F_object| < ``motion.force_tol`` or the centroid stalled (moved less than
       ``motion.stall_dist`` over ``motion.stall_time``, window-averaged); with some
       robot inside a repulsive range it raises ``local_minimum`` and
-      :func:`mrs_temporary_target` picks a temporary target (``temporary_target``),
-      also when the MRS is trapped again on the way to a temporary target. More than
+      :func:`mrs_temporary_target` picks a temporary target (``temporary_target``; it
+      acts from the next step), also when the MRS is trapped again on the way to a
+      temporary target. More than
       ``motion.max_escapes`` temporary targets, a trap with no robot in any repulsive
       range, or a leg longer than ``motion.max_time`` fail the leg;
     * ``t_stop``: the leg pauses (status ``"stopped"``), it does not fail.
