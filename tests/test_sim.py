@@ -295,3 +295,40 @@ def test_balance_monitor_equals_support_margin_exactly() -> None:
         mon = Balance(supports, [0], [1])
         for q in rng.uniform(-4, 4, size=(20, 2)):
             assert mon.measure(q[None], c) == support_margin(c, np.vstack([supports, q]))
+
+
+class AccelerationLimited:
+    """A state source with velocity state: the robot's velocity tracks the command with
+    |dv/dt| <= a_max (the hook later issues fill with a physics engine)."""
+
+    def __init__(self, q0: np.ndarray, a_max: float) -> None:
+        self.q = np.array(q0, dtype=float)
+        self.v = np.zeros(2)
+        self.a_max = a_max
+
+    def state(self) -> State:
+        return State(self.q[None, :].copy(), SQUARE.centroid)
+
+    def advance(self, command: np.ndarray, dt: float) -> None:
+        dv = command - self.v
+        n = float(np.linalg.norm(dv))
+        if n > self.a_max * dt:
+            dv *= self.a_max * dt / n
+        self.v = self.v + dv
+        self.q = self.q + self.v * dt
+
+
+def test_a_state_source_with_velocity_state_plugs_into_the_loop() -> None:
+    src = AccelerationLimited(np.array([-1.0, 0.0]), a_max=2.0)
+    traj = simulate(
+        ConstantVelocity([1.0, 0.0]),
+        src,
+        MotionParams(dt=0.01),
+        np.array([0.0, 0.0]),
+        t_stop=3.0,
+    )
+    assert traj.status == "reached"  # the commanded velocity is reached after 0.5 s
+    x = traj.positions[:, 0, 0]
+    # accelerating at 2 m/s^2 for 0.5 s covers 0.25 m, then 1 m/s: 1 m takes 1.25 s
+    assert traj.t[-1] == pytest.approx(1.25, abs=0.02)
+    assert np.all(np.diff(x) > 0) and np.diff(x)[0] == pytest.approx(0.02 * 0.01)
