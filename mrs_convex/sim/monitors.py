@@ -269,10 +269,6 @@ class _FixedHull:
         self.c = c
         self.h = hull
         k = len(hull)
-        self.hx = np.array([p[0] for p in hull])
-        self.hy = np.array([p[1] for p in hull])
-        self.ex = np.roll(self.hx, -1) - self.hx
-        self.ey = np.roll(self.hy, -1) - self.hy
         self.inside = [_edge_inside(hull[i], hull[(i + 1) % k], c) for i in range(k)]
         self.outside = [_edge_outside(hull[i], hull[(i + 1) % k], c) for i in range(k)]
         self.depth = _depth(self.inside, self.outside)
@@ -286,25 +282,27 @@ class _FixedHull:
         return cls(hull, c) if len(hull) >= 3 else None
 
     def depth_with(self, qx: float, qy: float) -> float:
-        cross = self.ex * (qy - self.hy) - self.ey * (qx - self.hx)
-        seen = cross < 0.0
-        if not seen.any():
+        h, k = self.h, len(self.h)
+        # edges i (h[i] -> h[i+1]) that q sees: q strictly to their right (plain floats:
+        # k is a handful, numpy's per-call cost would dominate)
+        seen = [
+            (h[(i + 1) % k][0] - h[i][0]) * (qy - h[i][1])
+            - (h[(i + 1) % k][1] - h[i][1]) * (qx - h[i][0])
+            < 0.0
+            for i in range(k)
+        ]
+        if not any(seen):
             return self.depth
-        k = len(self.h)
-        idx = np.flatnonzero(seen)
-        # the seen edges are one cyclic run: find its first and last edge
-        starts = idx[~seen[(idx - 1) % k]]
-        ends = idx[~seen[(idx + 1) % k]]
-        if starts.size != 1 or ends.size != 1:  # pragma: no cover - not convex position
+        starts = [i for i in range(k) if seen[i] and not seen[i - 1]]
+        ends = [i for i in range(k) if seen[i] and not seen[(i + 1) % k]]
+        if len(starts) != 1 or len(ends) != 1:  # pragma: no cover - not convex position
             return math.nan
-        i0, i1 = int(starts[0]), int(ends[0])
-        a, b, q = self.h[i0], self.h[(i1 + 1) % k], (qx, qy)
-        keep = ~seen
-        inside = [self.inside[i] for i in np.flatnonzero(keep)]
-        outside = [self.outside[i] for i in np.flatnonzero(keep)]
+        a, b, q = h[starts[0]], h[(ends[0] + 1) % k], (qx, qy)
+        inside = [self.inside[i] for i in range(k) if not seen[i]]
         inside += [_edge_inside(a, q, self.c), _edge_inside(q, b, self.c)]
         if min(inside) >= 0.0:
             return min(inside)
+        outside = [self.outside[i] for i in range(k) if not seen[i]]
         outside += [_edge_outside(a, q, self.c), _edge_outside(q, b, self.c)]
         return _depth(inside, outside)
 
