@@ -67,7 +67,7 @@ from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy
 from .sim.loop import Command, MoverState, State, simulate
 from .sim.monitors import Balance, Boundary, Clearance
-from .sim.trajectory import TemporaryTarget, Trajectory
+from .sim.trajectory import TemporaryTarget, Trajectory, Violation
 from .util import (
     check_obstacles,
     check_robot_ids,
@@ -373,6 +373,17 @@ class ReconfigurationResult:
     def status(self) -> str:
         """``"reached"`` (every survivor on its spot) or ``"failed"``."""
         return "reached" if self.success else "failed"
+
+    def violations(self, tol: float = 1e-9) -> list[Violation]:
+        """Every monitor's violation episodes over the moves, in time order
+        (:meth:`mrs_convex.sim.Trajectory.violations`)."""
+        out = [
+            v
+            for m in self.moves.values()
+            if m.trajectory is not None
+            for v in m.trajectory.violations(tol)
+        ]
+        return sorted(out, key=lambda v: v.t_start)
 
     def events_of(self, kind: str, robot: int | None = None) -> list[Event]:
         """Events of one kind (optionally of one robot)."""

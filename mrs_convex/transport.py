@@ -43,7 +43,7 @@ from .params import IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy
 from .sim.loop import Command, RigidBodyState, State, simulate
 from .sim.monitors import Clearance
-from .sim.trajectory import RunStatus, TemporaryTarget, Trajectory
+from .sim.trajectory import RunStatus, TemporaryTarget, Trajectory, Violation
 from .util import check_obstacles, check_robot_ids, check_time, check_type, jsonable, obstacle_dict
 
 __all__ = [
@@ -514,6 +514,10 @@ class TransportResult:
     def events_of(self, kind: str) -> list[Event]:
         """The events of one kind, in order."""
         return [e for e in self.events if e.kind == kind]
+
+    def violations(self, tol: float = 1e-9) -> list[Violation]:
+        """The clearance monitor's violation episodes (:meth:`Trajectory.violations`)."""
+        return [] if self.trajectory is None else self.trajectory.violations(tol)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form (every array as nested lists, full resolution)."""

@@ -332,3 +332,16 @@ def test_a_state_source_with_velocity_state_plugs_into_the_loop() -> None:
     # accelerating at 2 m/s^2 for 0.5 s covers 0.25 m, then 1 m/s: 1 m takes 1.25 s
     assert traj.t[-1] == pytest.approx(1.25, abs=0.02)
     assert np.all(np.diff(x) > 0) and np.diff(x)[0] == pytest.approx(0.02 * 0.01)
+
+
+def test_stage_results_list_their_monitors_violations() -> None:
+    start = np.array([[1.0, 3.0], [1.5, 5.0], [4.5, 5.0], [3.0, 0.8]])
+    spots = np.array([[5.0, 3.0], [1.5, 5.0], [4.5, 5.0]])
+    r = reconfigure(SQ6, start, [4], [C], targets=spots, iapf=P.replace(k_rep_o=0.0))
+    assert not r.success and r.failure_record.kind == "collision"
+    (v,) = r.violations()
+    assert (v.monitor, v.robot, v.obstacles, v.steps) == ("clearance", 1, ("C",), 1)
+    assert v.t_start == r.failure_record.t and v.worst < 0
+    assert v.worst == pytest.approx(r.min_clearance - P.rho_c)
+    ok = reconfigure(SQ6, start, [4], [C], targets=spots)
+    assert ok.success and ok.violations() == []
