@@ -29,6 +29,7 @@ EVENT_KINDS: dict[str, str] = {
     "assignment": "spots were assigned by the Hungarian method (Eq. 3.3-3.4)",
     "safety_relaxed": "the safety QP was infeasible and its balance margin was relaxed",
     "safety_hold": "the safety QP was infeasible even relaxed: the robot(s) held still",
+    "safety_brake": "the dynamic safety QP had no verified command: the robot(s) braked",
     "failure": "a stage could not complete; detail has the reason",
 }
 

@@ -23,7 +23,7 @@ two methods, ``state()`` and ``advance(command, dt)``.
 The step limit is ``ceil(max_time / dt - 1e-9)`` steps (the ``1e-9`` keeps a
 ``max_time`` that is a whole number of steps from gaining one through rounding). A
 safety event (``safety_relaxed`` / ``safety_hold``) is raised when the filter's status
-changes to ``"relaxed"`` or ``"hold"``.
+changes to ``"relaxed"``, ``"hold"`` or ``"brake"``.
 """
 
 from __future__ import annotations
@@ -321,7 +321,7 @@ def simulate(
                 str(res.status),
             )
             if s_status != "ok" and s_status != prev_safety:
-                kind = "safety_hold" if s_status == "hold" else "safety_relaxed"
+                kind = _SAFETY_EVENTS.get(s_status, "safety_relaxed")
                 events.append(Event(kind, robot, t, (), {"reason": res.reason or ""}))
                 logger.info("%s: safety %s at t=%.3f s: %s", robot, s_status, t, res.reason)
             prev_safety = s_status
@@ -372,6 +372,9 @@ def simulate(
         _lap(prof, "recording", tp)
     return traj
 
+
+#: The event raised when the filter's status changes to it.
+_SAFETY_EVENTS = {"relaxed": "safety_relaxed", "hold": "safety_hold", "brake": "safety_brake"}
 
 #: The phases of a step that ``simulate(..., profile=...)`` times.
 PHASES = ("state", "monitors", "escape", "forces", "filter", "recording", "integrate")

@@ -69,6 +69,7 @@ SAFETY_STATUSES: dict[str, str] = {
     "ok": "the strict QP was solved",
     "relaxed": "the strict QP was infeasible; its balance margin was relaxed",
     "hold": "infeasible even relaxed: the robot(s) held still",
+    "brake": "dynamic rows only: no verified command, the robot(s) braked at the limit",
 }
 
 
