@@ -290,12 +290,7 @@ class MissionResult:
     def violations(self, tol: float = 1e-9) -> list[Any]:
         """Every monitor's violation episodes over every stage, in time order
         (``sim.Violation`` records: monitor, times, worst margin, robot, obstacles)."""
-        out = [
-            v
-            for st in self.stages
-            if st.kind != "formation"
-            for v in st.result.violations(tol)
-        ]
+        out = [v for st in self.stages if st.kind != "formation" for v in st.result.violations(tol)]
         return sorted(out, key=lambda v: v.t_start)
 
     def stages_of(self, kind: str) -> list[MissionStage]:
