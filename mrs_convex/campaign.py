@@ -1496,7 +1496,8 @@ def _physics_setup(physics: Any, runner: MissionRunner | None) -> dict[str, Any]
         return {"engine": "none"}
     import inspect
 
-    from .physics import ObjectDynamics, ReplayThresholds, require_mujoco
+    from .params import DynamicsParams
+    from .physics import ReplayThresholds, require_mujoco
 
     mujoco = require_mujoco()  # DependencyError naming pip install "mrs_convex[physics]"
     if runner is not None:
@@ -1516,7 +1517,7 @@ def _physics_setup(physics: Any, runner: MissionRunner | None) -> dict[str, Any]
         "engine": physics,
         "mujoco_version": str(mujoco.__version__),
         "thresholds": ReplayThresholds().as_dict(),
-        "dynamics": ObjectDynamics().as_dict(),
+        "dynamics": DynamicsParams().as_dict(),
         "interpolation": "smooth",
     }
 

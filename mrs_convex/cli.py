@@ -759,14 +759,17 @@ def _add_physics(sub: Any) -> None:
 def cmd_physics(args: argparse.Namespace) -> int:
     """Run ``mrs-convex physics``: replay, print the summary, write the report files."""
     from . import physics
+    from .params import DynamicsParams
 
     physics.require_mujoco()  # DependencyError (exit 2) before anything is written
     out = Path(args.out)
     _check_output_dir(out)
     overrides = {
-        k: v for k, v in (("mass", args.mass), ("h", args.h), ("mu", args.mu)) if v is not None
+        k: v
+        for k, v in (("object_mass", args.mass), ("com_height", args.h), ("mu", args.mu))
+        if v is not None
     }
-    dynamics = physics.ObjectDynamics(**overrides)
+    dynamics = DynamicsParams(**overrides)
     record = physics.motion_record(args.log, r=args.r)  # bad log -> exit 2, nothing written
     report = physics.replay(
         record,

@@ -17,13 +17,12 @@ import pytest
 from mrs_convex.exceptions import DependencyError, InvalidInputError
 from mrs_convex.geometry import ConvexPolygon
 from mrs_convex.mission import Fault, Waypoint, run_mission
-from mrs_convex.params import FormationParams, SafetyParams
+from mrs_convex.params import DynamicsParams, FormationParams, SafetyParams
 from mrs_convex.physics import (
     LOWERED,
     SLIDE,
     SUPPORT,
     MotionRecord,
-    ObjectDynamics,
     SlabScene,
     motion_record,
     replay,
@@ -103,7 +102,7 @@ def test_tipping_threshold_under_constant_acceleration_is_g_d_over_h(
     a = factor * G * d / h
     q = np.array([[-d, -0.4], [-d, 0.4], [0.45, 0.0]])
     t = np.arange(0.0, 1.0 + 1e-9, DT)
-    report = replay(along_x(q, 0.5 * a * t**2, t), dynamics=ObjectDynamics(h=h))
+    report = replay(along_x(q, 0.5 * a * t**2, t), dynamics=DynamicsParams(com_height=h))
     assert (report.max_tilt > 0.5) is tips, report.max_tilt
     assert bool(report.lost[-1, 2]) is tips  # the front support lifts off when it tips
     assert report.max_slip < 0.01  # no slip either way: a < μ g

@@ -15,8 +15,9 @@ works without MuJoCo; building a scene or replaying raises
   SLIDE / LOWERED), the carried object; what a replay runs.
 * :mod:`.adapters` -- :func:`motion_record`: today's logs and results -> a record.
 * :mod:`.model` -- :class:`SlabScene`: the MJCF model (convex-mesh slab, heavy robots on
-  slide joints driven by a deadbeat force servo), :class:`ObjectDynamics`,
-  :class:`PhysicsSettings`.
+  slide joints driven by a deadbeat force servo) and :class:`PhysicsSettings`; the
+  object's mass, centre-of-mass height and friction are the package's
+  :class:`~mrs_convex.params.DynamicsParams` (the same the safety filter limits).
 * :mod:`.replay` -- :func:`replay` -> :class:`ReplayReport`; :func:`write_report`.
 * :mod:`.plots` -- :func:`replay_figure`.
 
@@ -32,7 +33,6 @@ from __future__ import annotations
 from .adapters import motion_record
 from .model import (
     INSTALL_HINT,
-    ObjectDynamics,
     PhysicsSettings,
     SlabScene,
     require_mujoco,
@@ -49,7 +49,6 @@ __all__ = [
     "STATE_NAMES",
     "SUPPORT",
     "MotionRecord",
-    "ObjectDynamics",
     "PhysicsSettings",
     "ReplayReport",
     "ReplayThresholds",

@@ -64,12 +64,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import DependencyError, InvalidInputError
 from ..geometry import ConvexPolygon, as_points
+from ..params import DynamicsParams
 from .record import LOWERED, SLIDE
 
 __all__ = [
     "GRAVITY",
     "INSTALL_HINT",
-    "ObjectDynamics",
     "PhysicsSettings",
     "SlabScene",
     "require_mujoco",
@@ -121,35 +121,6 @@ def _positive(obj: Any, *names: str, allow_zero: bool = False) -> None:
         if v < 0 or (v == 0 and not allow_zero):
             bound = ">= 0" if allow_zero else "> 0"
             raise InvalidInputError(f"{type(obj).__name__}.{name} must be {bound}, got {v!r}")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ObjectDynamics:
-    """The carried object's dynamics (beyond the thesis, which is kinematic).
-
-    A stand-in with the field names of the package's coming ``params.DynamicsParams``.
-
-    Attributes
-    ----------
-    mass
-        Mass of the object with its payload, kg.
-    h
-        Height of its centre of mass above the robot tops, m. It sets the tipping
-        limit: the zero-moment point moves by -(h / g) a under an acceleration a.
-    mu
-        Friction coefficient between robot tops and object; slip starts at |a| = μ g.
-    """
-
-    mass: float = 20.0
-    h: float = 0.15
-    mu: float = 0.5
-
-    def __post_init__(self) -> None:
-        _positive(self, "mass", "h", "mu")
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain dictionary (for logs)."""
-        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -274,7 +245,7 @@ def _mjcf(
     polygon: ConvexPolygon,
     n: int,
     r: float,
-    dyn: ObjectDynamics,
+    dyn: DynamicsParams,
     cfg: PhysicsSettings,
 ) -> str:
     """The MJCF document of the scene (see the module docstring)."""
@@ -282,7 +253,7 @@ def _mjcf(
     k = rel.shape[0]
     verts = np.vstack([np.c_[rel, np.zeros(k)], np.c_[rel, np.full(k, cfg.thickness)]])
     vtext = " ".join(_num(c) for c in verts.ravel())
-    inertia = slab_inertia(polygon, dyn.mass, cfg.thickness)
+    inertia = slab_inertia(polygon, dyn.object_mass, cfg.thickness)
     full = " ".join(
         _num(inertia[i, j]) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
     )
@@ -312,7 +283,7 @@ def _mjcf(
         "  <worldbody>\n"
         f'    <body name="object" pos="0 0 {_num(cfg.top_height)}">\n'
         "      <freejoint/>\n"
-        f'      <inertial pos="0 0 {_num(dyn.h)}" mass="{_num(dyn.mass)}" '
+        f'      <inertial pos="0 0 {_num(dyn.com_height)}" mass="{_num(dyn.object_mass)}" '
         f'fullinertia="{full}"/>\n'
         f'      <geom name="slab" type="mesh" mesh="slab" contype="0" conaffinity="1" '
         f'friction="{_num(dyn.mu)} 0 0" solref="{solref}" mass="0"/>\n'
@@ -332,7 +303,7 @@ class SlabScene:
     r
         Radius of the robots' supporting tops, m.
     dynamics, settings
-        :class:`ObjectDynamics`, :class:`PhysicsSettings` (defaults if ``None``).
+        :class:`~mrs_convex.params.DynamicsParams`, :class:`PhysicsSettings` (defaults if ``None``).
 
     Raises
     ------
@@ -347,7 +318,7 @@ class SlabScene:
         polygon: ConvexPolygon,
         n: int,
         r: float,
-        dynamics: ObjectDynamics | None = None,
+        dynamics: DynamicsParams | None = None,
         settings: PhysicsSettings | None = None,
     ) -> None:
         mujoco = require_mujoco()
@@ -357,10 +328,10 @@ class SlabScene:
             raise InvalidInputError(f"n (robots) must be an integer >= 1, got {n!r}")
         if isinstance(r, bool) or not isinstance(r, int | float) or not 0 < r < 10:
             raise InvalidInputError(f"r (robot radius) must be in (0, 10) m, got {r!r}")
-        self.dynamics = ObjectDynamics() if dynamics is None else dynamics
+        self.dynamics = DynamicsParams() if dynamics is None else dynamics
         self.settings = PhysicsSettings() if settings is None else settings
-        if not isinstance(self.dynamics, ObjectDynamics):
-            raise InvalidInputError(f"dynamics must be an ObjectDynamics, got {dynamics!r}")
+        if not isinstance(self.dynamics, DynamicsParams):
+            raise InvalidInputError(f"dynamics must be a DynamicsParams, got {dynamics!r}")
         if not isinstance(self.settings, PhysicsSettings):
             raise InvalidInputError(f"settings must be a PhysicsSettings, got {settings!r}")
         if self.settings.top_height <= r:

@@ -86,7 +86,8 @@ def replay_figure(report: ReplayReport) -> Any:
     verdict = "holds" if report.holds else "fails"
     dyn = report.dynamics
     fig.suptitle(
-        f"MuJoCo replay: {verdict} (m = {dyn.mass:g} kg, h = {dyn.h:g} m, μ = {dyn.mu:g})",
+        f"MuJoCo replay: {verdict} (m = {dyn.object_mass:g} kg, "
+        f"h = {dyn.com_height:g} m, μ = {dyn.mu:g})",
         fontsize=11,
     )
     return fig

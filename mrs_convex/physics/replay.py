@@ -46,8 +46,9 @@ from numpy.typing import NDArray
 
 from ..exceptions import InvalidInputError
 from ..fileio import write_atomic
+from ..params import DynamicsParams
 from .adapters import motion_record
-from .model import ObjectDynamics, PhysicsSettings, SlabScene, require_mujoco
+from .model import PhysicsSettings, SlabScene, require_mujoco
 from .record import LOWERED, STATE_NAMES, MotionRecord
 
 __all__ = ["ReplayReport", "ReplayThresholds", "StageReport", "replay", "write_report"]
@@ -223,7 +224,7 @@ class ReplayReport:
     ran: NDArray[np.bool_]
     stages: list[StageReport]
     thresholds: ReplayThresholds
-    dynamics: ObjectDynamics
+    dynamics: DynamicsParams
     settings: PhysicsSettings
     each_stage: bool = False
     interpolation: str = "smooth"
@@ -314,8 +315,8 @@ class ReplayReport:
         lines = [
             f"physics replay (MuJoCo {self.mujoco_version}): "
             + ("HOLDS" if self.holds else "FAILS"),
-            f"  object {dyn.mass:g} kg, centre of mass {dyn.h:g} m above the robot tops, "
-            f"mu = {dyn.mu:g}; {rec.n} robots, r = {rec.r:g} m",
+            f"  object {dyn.object_mass:g} kg, centre of mass {dyn.com_height:g} m above the "
+            f"robot tops, mu = {dyn.mu:g}; {rec.n} robots, r = {rec.r:g} m",
             f"  thresholds: slip <= {th.slip * 1e3:g} mm, tilt <= {th.tilt:g} deg, no fall "
             f"(fall: tilt > {th.fall_tilt:g} deg or drop > {th.fall_drop * 1e2:g} cm)",
             f"  {'stage':<34} {'t0':>8} {'t1':>8} {'slip mm':>9} {'tilt deg':>9} "
@@ -351,7 +352,7 @@ class ReplayReport:
 def replay(
     source: Any,
     *,
-    dynamics: ObjectDynamics | None = None,
+    dynamics: DynamicsParams | None = None,
     settings: PhysicsSettings | None = None,
     thresholds: ReplayThresholds | None = None,
     r: float | None = None,
@@ -404,7 +405,7 @@ def replay(
     """
     mujoco = require_mujoco()
     rec = motion_record(source, r=r)
-    dyn = ObjectDynamics() if dynamics is None else dynamics
+    dyn = DynamicsParams() if dynamics is None else dynamics
     cfg = PhysicsSettings() if settings is None else settings
     th = ReplayThresholds() if thresholds is None else thresholds
     if not isinstance(th, ReplayThresholds):
@@ -426,7 +427,7 @@ def replay(
     fell = np.zeros(T, dtype=bool)
     ran = np.zeros(T, dtype=bool)
     h_step = cfg.timestep
-    com_rest = cfg.top_height + dyn.h
+    com_rest = cfg.top_height + dyn.com_height
     cos_fall = math.cos(math.radians(th.fall_tilt))
 
     def measure(k: int, expected: NDArray[np.bool_]) -> bool:
