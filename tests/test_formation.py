@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrs_convex.exceptions import InfeasibleError, InvalidInputError, SolverError
 from mrs_convex.formation import (
     FormationProblem,
     constraint_residuals,
     formation_objective,
+    formation_order,
     packing_bound,
     solve_formation,
 )
@@ -28,6 +31,47 @@ def test_objective_square_by_hand() -> None:
     assert formation_objective(q, [2, 2], 0.5) == pytest.approx(8.0)
     # the order of the rows must not matter: the edges follow the angular order
     assert formation_objective(q[[2, 0, 3, 1]], [2, 2], 0.5) == pytest.approx(8.0)
+
+
+def test_objective_ignores_row_order_at_angle_ties() -> None:
+    # issue 14.8: (1, 0) and (2, 0) lie on one ray from c_o; a stable sort on the angle
+    # alone let their row order pick the polygon (10.0147 against 9.9753).
+    q = np.array([[1.0, 0.0], [2.0, 0.0], [-1.0, 1.5], [-2.0, -1.5]])
+    swapped = q[[1, 0, 2, 3]]
+    assert formation_objective(q, [0, 0], 0.5) == formation_objective(swapped, [0, 0], 0.5)
+    # the documented tie rule: nearer first, so the edges are (1,0)-(2,0)-(-1,1.5)
+    assert formation_order(q, [0, 0]).tolist() == [3, 0, 1, 2]
+    assert formation_order(swapped, [0, 0]).tolist() == [3, 1, 0, 2]
+    a, b, c3, d = q[3], q[0], q[1], q[2]
+    expect = sum(
+        abs(np.cross(v - u, -u)) / np.linalg.norm(v - u)
+        for u, v in ((a, b), (b, c3), (c3, d), (d, a))
+    ) + 0.5 * float(np.sum(q**2))
+    assert formation_objective(q, [0, 0], 0.5) == pytest.approx(expect, rel=1e-14)
+    _, g1 = objective_gradient(q, [0, 0], 0.5)
+    _, g2 = objective_gradient(swapped, [0, 0], 0.5)
+    np.testing.assert_array_equal(g1[[1, 0, 2, 3]], g2)
+
+
+# Points on a coarse grid about a grid centroid: many robots share a ray from c_o (and
+# some coincide), the cases where the order of the rows could leak into the polygon.
+_grid_points = st.lists(
+    st.tuples(st.integers(-3, 3), st.integers(-3, 3)), min_size=3, max_size=9
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(pts=_grid_points, center=st.tuples(st.integers(-1, 1), st.integers(-1, 1)),
+       perm_seed=st.integers(0, 2**32 - 1), w=st.sampled_from([0.0, 0.5, 1.3]))  # fmt: skip
+def test_objective_never_depends_on_row_order(pts, center, perm_seed, w) -> None:
+    q = 0.5 * np.array(pts, dtype=float)
+    c = 0.5 * np.array(center, dtype=float)
+    perm = np.random.default_rng(perm_seed).permutation(q.shape[0])
+    assert formation_objective(q[perm], c, w) == formation_objective(q, c, w)
+    if np.unique(q, axis=0).shape[0] == q.shape[0]:  # the smooth piece needs distinct robots
+        assert objective_gradient(q[perm], c, w)[0] == pytest.approx(
+            formation_objective(q, c, w), rel=1e-12, abs=1e-12
+        )
 
 
 def test_gradient_matches_finite_differences() -> None:

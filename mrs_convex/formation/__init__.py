@@ -46,6 +46,7 @@ from .problem import (
     FormationResult,
     constraint_residuals,
     formation_objective,
+    formation_order,
     packing_bound,
     structured_starts,
 )
@@ -56,6 +57,7 @@ __all__ = [
     "constraint_residuals",
     "default_starts",
     "formation_objective",
+    "formation_order",
     "packing_bound",
     "solve_formation",
 ]

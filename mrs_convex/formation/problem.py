@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InfeasibleError, InvalidInputError
-from ..geometry import ConvexPolygon, angular_order, as_points
+from ..geometry import ConvexPolygon, as_points
 from ..params import FormationParams
 
 __all__ = [
@@ -35,6 +35,7 @@ __all__ = [
     "FormationResult",
     "constraint_residuals",
     "formation_objective",
+    "formation_order",
     "objective_gradient",
     "packing_bound",
 ]
@@ -47,6 +48,34 @@ VERIFY_TOL = 1e-6
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _order(q: FloatArray, c: FloatArray) -> NDArray[np.intp]:
+    """Unchecked core of :func:`formation_order`."""
+    rel = q - c
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    r2 = np.einsum("ij,ij->i", rel, rel)
+    # np.lexsort: the last key is the primary one.
+    return np.lexsort((q[:, 1], q[:, 0], r2, ang))
+
+
+def formation_order(positions: ArrayLike, centroid: ArrayLike) -> NDArray[np.intp]:
+    """The angular order of the robots about c_o that defines the edges of Eq. 2.2-2.3.
+
+    Robots are sorted counter-clockwise by ``atan2`` of ``q_i - c_o`` (angles in
+    (-pi, pi]). Robots on one ray from c_o (equal angles) are taken nearer first (by
+    ``||q_i - c_o||``), then by x, then by y: the order, and so the formation polygon
+    and Eq. 2.1, depend on the set of positions only, never on the order of the rows
+    (with a stable sort on the angle alone they did: issue 14, item 8).
+
+    Returns
+    -------
+    ndarray of int
+        Row indices in that order.
+    """
+    q = as_points(positions, "positions")
+    c = np.asarray(centroid, dtype=float)
+    return _order(q, c)
 
 
 def formation_objective(positions: ArrayLike, centroid: ArrayLike, w: float) -> float:
@@ -65,13 +94,14 @@ def formation_objective(positions: ArrayLike, centroid: ArrayLike, w: float) -> 
     -------
     float
         ``sum_i d_ce_i`` (Eq. 2.3, edges Q_i Q_{i+1} of the formation polygon taken in
-        the true angular order of the robots about c_o) plus ``w * sum_i d_cq_i^2``
+        the angular order of the robots about c_o, :func:`formation_order`: robots on
+        one ray from c_o nearer first) plus ``w * sum_i d_cq_i^2``
         (Eq. 2.6). A degenerate edge (two coincident robots) contributes its distance
         to c_o.
     """
     q = np.asarray(positions, dtype=float)
     c = np.asarray(centroid, dtype=float)
-    order = angular_order(q, c)
+    order = _order(q, c)
     a = q[order]
     b = np.roll(a, -1, axis=0)
     u = b - a
@@ -79,7 +109,7 @@ def formation_objective(positions: ArrayLike, centroid: ArrayLike, w: float) -> 
     s = np.abs(_cross(u, c - a))
     safe = length > 1e-15
     dce = np.where(safe, s / np.where(safe, length, 1.0), np.linalg.norm(c - a, axis=1))
-    dcq2 = np.sum((q - c) ** 2, axis=1)
+    dcq2 = np.sum((a - c) ** 2, axis=1)  # in the sorted order: exactly row-order free
     return float(np.sum(dce) + w * np.sum(dcq2))
 
 
@@ -107,7 +137,7 @@ def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, 
     """Unchecked core of :func:`objective_gradient` (hot loop of the solvers)."""
     n = q.shape[0]
     rel = q - c
-    order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")  # angular order
+    order = _order(q, c)  # angular order, ties by distance (formation_order)
     nxt = np.roll(order, -1)
     a = q[order]
     b = q[nxt]
