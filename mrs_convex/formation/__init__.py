@@ -15,6 +15,14 @@ Methods and backends
 ``method="slsqp"``
     scipy SLSQP on the exact nonconvex problem, the thesis's SQP (:mod:`.sqp`);
     backend ``"scipy:SLSQP"`` (the only one).
+``method="global"``
+    A certificate for small teams (:mod:`.global_opt`): the SCP default's answer
+    warm-starts SCIP (``pyscipopt``, extra ``mrs_convex[global]``), which solves Eq. 2.12
+    / 3.2 by spatial branch and bound; the result carries ``bound`` (certified upper
+    bound on Eq. 2.1) and ``gap``. ``time_limit`` (s, default 60) stops it with the best
+    bound reached. Closes within a minute up to about n = 6 on a 2-core machine.
+
+:func:`bound` scores a formation found elsewhere: the certified bound and its gap.
 
 Starts
 ------
@@ -40,6 +48,7 @@ from numpy.typing import ArrayLike
 from ..exceptions import InfeasibleError, InvalidInputError, SolverError
 from ..geometry import ConvexPolygon, as_points
 from ..params import FormationParams
+from .global_opt import FormationBound
 from .problem import (
     VERIFY_TOL,
     FormationProblem,
@@ -52,8 +61,10 @@ from .problem import (
 )
 
 __all__ = [
+    "FormationBound",
     "FormationProblem",
     "FormationResult",
+    "bound",
     "constraint_residuals",
     "default_starts",
     "formation_objective",
@@ -64,7 +75,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-METHODS = ("scp", "slsqp")
+METHODS = ("scp", "slsqp", "global")
+#: Defaults of the global mode: seconds, and the relative gap at which SCIP stops.
+GLOBAL_TIME_LIMIT = 60.0
+GLOBAL_GAP = 1e-7
 
 
 #: Upper bound on ``starts``: beyond it a call would run for minutes to hours (a typo,
@@ -101,6 +115,8 @@ def solve_formation(
     starts: int | None = None,
     seed: int = 0,
     initial: ArrayLike | None = None,
+    time_limit: float | None = None,
+    gap: float | None = None,
 ) -> FormationResult:
     """Optimal formation of ``n_robots`` robots under ``polygon`` (Eq. 2.12 / 3.2).
 
@@ -116,11 +132,11 @@ def solve_formation(
         :class:`~mrs_convex.params.FormationParams` (Table 2.1 by default): d_r, w,
         margin (inward distance from the boundary, 0 = Eq. 2.8).
     method
-        ``"scp"`` (sequential convex programming, default) or ``"slsqp"`` (the
-        thesis's SQP, the baseline).
+        ``"scp"`` (sequential convex programming, default), ``"slsqp"`` (the
+        thesis's SQP, the baseline) or ``"global"`` (SCIP, certified; small teams).
     backend
-        For ``"scp"``: ``"qpsolvers:<name>"`` (default ``"qpsolvers:daqp"``, or
-        ``"qpsolvers:piqp"`` above 40 robots) or
+        For ``"scp"`` (and the SCP stages of ``"global"``): ``"qpsolvers:<name>"``
+        (default ``"qpsolvers:daqp"``, or ``"qpsolvers:piqp"`` above 40 robots) or
         ``"cvxpy:<SOLVER>"`` (e.g. ``"cvxpy:CLARABEL"``). For ``"slsqp"``: ``None`` or
         ``"scipy:SLSQP"``.
     starts
@@ -130,12 +146,19 @@ def solve_formation(
     initial
         (n, 2) starting positions (reconfiguration: the survivors' current positions),
         used as start 0. They need not satisfy Eq. 2.11: feasibility is restored first.
+    time_limit
+        ``method="global"`` only: seconds for SCIP (default 60); on the limit the best
+        formation and the best bound reached are returned (``status="time_limit"``).
+    gap
+        ``method="global"`` only: relative gap at which SCIP stops (default 1e-7).
 
     Returns
     -------
     FormationResult
         The best verified formation over all starts; ``objective`` is Eq. 2.1 (being
-        maximised), ``max_violation`` the independent residual (<= 1e-6 m).
+        maximised), ``max_violation`` the independent residual (<= 1e-6 m). With
+        ``method="global"`` also ``bound`` and ``gap`` (``status`` ``"optimal"`` when
+        the gap is closed).
 
     Raises
     ------
@@ -146,12 +169,20 @@ def solve_formation(
         or the margin leave no room; or no start reached a feasible formation. The
         message names n, d_r and the object's size.
     SolverError
-        The backend failed on every start (the message names the backend).
+        The backend failed on every start (the message names the backend), or
+        ``method="global"`` without pyscipopt installed.
     """
     t_start = time.perf_counter()
     if not isinstance(method, str) or method.lower() not in METHODS:
         raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
     method = method.lower()
+    if method == "global":
+        return _solve_global(
+            polygon, n_robots, faulty=faulty, params=params, backend=backend,
+            starts=starts, seed=seed, initial=initial, time_limit=time_limit, gap=gap,
+        )  # fmt: skip
+    if time_limit is not None or gap is not None:
+        raise InvalidInputError(f"time_limit and gap apply to method='global' only, not {method!r}")
     if starts is not None and (
         isinstance(starts, bool)
         or not isinstance(starts, int | np.integer)
@@ -268,4 +299,154 @@ def solve_formation(
         times=times,
         residuals=residuals,
         starts=summary,
+    )
+
+
+def _solve_global(
+    polygon: ConvexPolygon | ArrayLike,
+    n_robots: int,
+    *,
+    faulty: ArrayLike | None,
+    params: FormationParams | None,
+    backend: str | None,
+    starts: int | None,
+    seed: int,
+    initial: ArrayLike | None,
+    time_limit: float | None,
+    gap: float | None,
+) -> FormationResult:
+    """``method="global"``: the SCP default, then SCIP warm-started with it."""
+    from .global_opt import BACKEND, certify, check_limits, relative_gap
+
+    t_start = time.perf_counter()
+    limit, gap_tol = check_limits(
+        GLOBAL_TIME_LIMIT if time_limit is None else time_limit,
+        GLOBAL_GAP if gap is None else gap,
+    )
+    from .global_opt import _import_scip
+
+    _import_scip()  # fail before the SCP stage when pyscipopt is missing
+    local = solve_formation(
+        polygon, n_robots, faulty=faulty, params=params, method="scp", backend=backend,
+        starts=starts, seed=seed, initial=initial,
+    )  # fmt: skip
+    problem = FormationProblem.create(polygon, n_robots, faulty=faulty, params=params)
+    run, q, f = certify(problem, local.positions, backend=backend, time_limit=limit, gap=gap_tol)
+    rel = relative_gap(run.bound, f)
+    closed = run.status in ("optimal", "gaplimit") or rel <= gap_tol
+    residuals = constraint_residuals(q, problem)
+    improved = f > local.objective + 1e-12
+    times = dict(local.times)
+    times["scp"] = local.times["total"]
+    times["global"] = run.solve_time
+    times["total"] = time.perf_counter() - t_start
+    log.info(
+        "formation n=%d global: objective %.9g, bound %.9g, gap %.2e (%s, %d nodes, %.2f s)",
+        problem.n, f, run.bound, rel, run.status, run.nodes, run.solve_time,
+    )  # fmt: skip
+    return FormationResult(
+        positions=q,
+        objective=f,
+        max_violation=max(residuals.values()),
+        iterations=run.nodes,
+        status="optimal" if closed else ("time_limit" if run.status == "timelimit" else run.status),
+        method="global",
+        backend=BACKEND,
+        start="scip" if improved else local.start,
+        times=times,
+        residuals=residuals,
+        starts=[
+            *local.starts,
+            {
+                "start": "scip",
+                "objective": f if improved else None,
+                "iterations": run.nodes,
+                "status": run.status,
+                "verified": bool(improved),
+            },
+        ],
+        bound=run.bound,
+        gap=rel,
+    )
+
+
+def bound(
+    polygon: ConvexPolygon | ArrayLike,
+    n_robots: int,
+    positions: ArrayLike | None = None,
+    *,
+    faulty: ArrayLike | None = None,
+    params: FormationParams | None = None,
+    time_limit: float = GLOBAL_TIME_LIMIT,
+    gap: float = GLOBAL_GAP,
+    backend: str | None = None,
+) -> FormationBound:
+    """Certified upper bound on Eq. 2.12 / 3.2, and the gap of a formation found elsewhere.
+
+    SCIP (:mod:`.global_opt`) bounds Eq. 2.1 over every feasible formation; the gap of
+    ``positions`` says how far it is from the optimum at most:
+    ``objective >= (1 - gap) * optimum``.
+
+    Parameters
+    ----------
+    polygon, n_robots, faulty, params
+        The instance, as for :func:`solve_formation`.
+    positions
+        (n, 2) formation to score (any row order). ``None`` scores the default
+        :func:`solve_formation` answer. An infeasible formation (residual above 1e-6 m)
+        gets ``gap = inf``; the bound is still computed (warm-started by SCP).
+    time_limit, gap
+        SCIP's limits (seconds, relative gap); on the time limit the best bound reached
+        is returned.
+    backend
+        SCP backend of the warm start and the polish.
+
+    Returns
+    -------
+    FormationBound
+
+    Raises
+    ------
+    InvalidInputError
+        Bad instance, positions of the wrong shape, or bad limits.
+    SolverError
+        pyscipopt missing (extra ``mrs_convex[global]``), or SCIP failing.
+    """
+    from .global_opt import _import_scip, certify, check_limits, relative_gap
+
+    t_start = time.perf_counter()
+    limit, gap_tol = check_limits(time_limit, gap)
+    _import_scip()
+    problem = FormationProblem.create(polygon, n_robots, faulty=faulty, params=params)
+    given = None
+    if positions is not None:
+        given = as_points(positions, "positions")
+        if given.shape[0] != problem.n:
+            raise InvalidInputError(
+                f"positions must have shape ({problem.n}, 2) for n_robots = {problem.n}, "
+                f"got {given.shape}"
+            )
+    viol = problem.max_violation(given) if given is not None else 0.0
+    if given is not None and viol <= VERIFY_TOL:
+        warm = given
+    else:
+        warm = solve_formation(
+            problem.polygon, problem.n, faulty=faulty, params=params, backend=backend
+        ).positions
+    run, q, f = certify(problem, warm, backend=backend, time_limit=limit, gap=gap_tol)
+    if given is None:
+        scored, scored_f = q, f
+    else:
+        scored = given
+        scored_f = formation_objective(given, problem.centroid, problem.params.w)
+    return FormationBound(
+        bound=run.bound,
+        objective=scored_f,
+        gap=relative_gap(run.bound, scored_f) if viol <= VERIFY_TOL else math.inf,
+        best_objective=f,
+        best_positions=q,
+        status=run.status,
+        max_violation=viol if given is not None else problem.max_violation(scored),
+        nodes=run.nodes,
+        time=time.perf_counter() - t_start,
     )

@@ -368,9 +368,10 @@ class FormationResult:
         ``"backend_failed: <reason>"`` (SCP: the backend stopped answering after feasibility
         was restored; the verified iterate is returned) or SLSQP's message.
     method
-        ``"scp"`` or ``"slsqp"``.
+        ``"scp"``, ``"slsqp"`` or ``"global"``.
     backend
-        ``"qpsolvers:<solver>"``, ``"cvxpy:<SOLVER>"`` or ``"scipy:SLSQP"``.
+        ``"qpsolvers:<solver>"``, ``"cvxpy:<SOLVER>"``, ``"scipy:SLSQP"`` or
+        ``"pyscipopt:SCIP"``.
     start
         Label of the winning start (``"initial"``, ``"shape(...)"``, ``"circle(...)"``,
         ``"rings"``, ``"random(k)"``).
@@ -381,6 +382,12 @@ class FormationResult:
         The per-constraint violations behind ``max_violation``.
     starts
         Per-start summary: label, objective (or None), iterations, status.
+    bound
+        ``method="global"`` only: certified upper bound on Eq. 2.1 over every feasible
+        formation (SCIP's dual bound); ``None`` for the local methods.
+    gap
+        ``method="global"`` only: ``(bound - objective) / objective`` (0 = proven
+        globally optimal, up to SCIP's 1e-9 feasibility tolerance); ``None`` otherwise.
     """
 
     positions: FloatArray
@@ -394,9 +401,14 @@ class FormationResult:
     times: dict[str, float]
     residuals: dict[str, float] = field(default_factory=dict)
     starts: list[dict[str, Any]] = field(default_factory=list)
+    bound: float | None = None
+    gap: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able view of the result."""
+        """JSON-able view of the result (``bound`` and ``gap`` only when set)."""
+        extra = {}
+        if self.bound is not None:
+            extra = {"bound": float(self.bound), "gap": float(self.gap or 0.0)}
         return {
             "positions": np.asarray(self.positions).tolist(),
             "objective": float(self.objective),
@@ -409,6 +421,7 @@ class FormationResult:
             "times": {k: float(v) for k, v in self.times.items()},
             "residuals": {k: float(v) for k, v in self.residuals.items()},
             "starts": list(self.starts),
+            **extra,
         }
 
 
