@@ -308,6 +308,12 @@ def _add_bench(sub: Any) -> None:
     p.add_argument("--instances", type=int, default=None, help="random instances per size")
     p.add_argument("--quick", action="store_true", help="small run (under a minute)")
     p.add_argument("--seed", type=int, default=0, help="seed of the instances")
+    p.add_argument(
+        "--methods",
+        type=lambda t: [m.strip() for m in t.split(",") if m.strip()],
+        default=None,
+        help="formation methods by name prefix, e.g. 'scp quality,ipopt,global'",
+    )
     p.add_argument("--json", default=None, metavar="OUT.json", help="write the rows as JSON")
     p.add_argument("--plot", default=None, metavar="OUT.png", help="log-log time vs robots")
     p.set_defaults(func=cmd_bench)
@@ -337,6 +343,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         quick=args.quick,
         seed=args.seed,
         obstacles=args.obstacles,
+        methods=args.methods,
     )
     sys.stdout.write(bench.format_table(report) + "\n")
     if args.json:

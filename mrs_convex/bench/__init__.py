@@ -76,6 +76,7 @@ def run(
     quick: bool = False,
     seed: int = 0,
     obstacles: Sequence[int] | None = None,
+    methods: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark(s) of ``kind`` and return the report (JSON-able).
 
@@ -93,6 +94,9 @@ def run(
         Seed of the formation (and sim) instances.
     obstacles
         Obstacle counts of the ``sim`` benchmark (default 5, 10, 20).
+    methods
+        Formation methods to run, by name prefix (e.g. ``["scp quality", "ipopt"]``);
+        ``None`` = all.
 
     Raises
     ------
@@ -117,6 +121,7 @@ def run(
             quick,
             seed=seed,
             progress=lambda msg: log.info("bench formation: %s", msg),
+            only=methods,
         )
     if kind in ("safety", "all"):
         try:
@@ -183,6 +188,7 @@ def format_table(report: dict[str, Any]) -> str:
         lines += format_sim_table(sim)
     if formation:
         lines += _formation_table(formation)
+        lines += _formation_references(formation)
     if safety:
         lines += ([""] if lines else []) + _safety_table(safety)
     if plan:
@@ -217,6 +223,44 @@ def _formation_table(rows: list[dict[str, Any]]) -> list[str]:
             f"{_fmt(ratio.get('min'), '.4f'):>7} {_fmt(r.get('ratio_ge_0999'), '.2f'):>6} "
             f"{_fmt(feas, '.2f'):>5} {len(r.get('failures') or []):>4}"
         )
+    return lines
+
+
+def _formation_references(rows: list[dict[str, Any]]) -> list[str]:
+    """Ratios to the certified optimum and to the IPOPT peer; SCP vs SLSQP agreement."""
+    lines: list[str] = []
+    for r in rows:
+        if r.get("skipped"):
+            continue
+        parts = []
+        rc = r.get("ratio_certified")
+        if rc:
+            parts.append(
+                f"to certified optimum ({r.get('certified_instances')} inst.) median "
+                f"{_fmt(rc.get('median'), '.7f')} min {_fmt(rc.get('min'), '.7f')}"
+            )
+        rp = r.get("ratio_ipopt")
+        if rp:
+            parts.append(
+                f"to ipopt x30 median {_fmt(rp.get('median'), '.5f')} min "
+                f"{_fmt(rp.get('min'), '.5f')} >=.999 {_fmt(r.get('ratio_ipopt_ge_0999'), '.2f')}"
+            )
+        if r.get("gap"):
+            parts.append(
+                f"gap max {_fmt(r['gap'].get('max'), '.1e')}, closed "
+                f"{_fmt(r.get('closed_rate'), '.2f')}"
+            )
+        ag = r.get("same_start_vs_slsqp")
+        if ag and ag.get("instances"):
+            d = ag.get("diff") or {}
+            parts.append(
+                f"same start as slsqp x1: equal on {_fmt(ag.get('agree'), '.2f')} of "
+                f"{ag['instances']}, else scp higher {ag['scp_higher']} / slsqp higher "
+                f"{ag['slsqp_higher']}, rel. diff median {_fmt(d.get('median'), '.2g')} max "
+                f"{_fmt(d.get('max'), '.2g')}"
+            )
+        if parts:
+            lines.append(f"  {r['method']} n={r['n']}: " + "; ".join(parts))
     return lines
 
 

@@ -7,12 +7,21 @@ Methods compared (all in one process, same instances):
 * ``scp x1 <backend>`` -- SCP single start, for every installed cvxpy solver that takes
   the QP (``cvxpy:CLARABEL``, ``cvxpy:OSQP``, ...) and every installed qpsolvers backend
   (``qpsolvers:daqp``, ...);
-* ``scp quality`` -- :func:`~mrs_convex.formation.solve_formation` defaults.
+* ``scp quality`` -- :func:`~mrs_convex.formation.solve_formation` defaults;
+* ``ipopt x30`` -- the independent peer: 30-start IPOPT through CasADi on the exact NLP
+  (:mod:`.ipopt_peer`), when CasADi is installed (extra ``mrs_convex[ipopt]``), up to
+  :data:`IPOPT_MAX_N` robots;
+* ``global`` -- ``method="global"`` (SCIP, extra ``mrs_convex[global]``) up to
+  :data:`GLOBAL_MAX_N` robots, 60 s per instance: the certified optimum.
 
 Per method and size the row has: median and spread (min, max, IQR) of wall time, the
 split build / solve / overhead, iterations, the objective ratio to the best objective any
 method found on that instance, the feasibility rate by the independent residual, and the
-failures with their reasons. Missing solvers are skipped with a note.
+failures with their reasons. Where the global mode closed its gap (<= 1e-6) the row has
+``ratio_certified`` (objective / certified optimum); where the IPOPT peer ran,
+``ratio_ipopt`` (objective / best of 30-start IPOPT). The single-start SCP rows also say
+how often SCP and SLSQP from the same start reach the same objective
+(``same_start_vs_slsqp``). Missing solvers are skipped with a note.
 """
 
 from __future__ import annotations
@@ -20,7 +29,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -42,6 +51,13 @@ SLSQP30_MAX_N = 20
 SLSQP_MAX_N = 50
 #: Sizes above this skip the single-start cvxpy / slow qpsolvers backends (time budget).
 ALL_BACKENDS_MAX_N = 20
+#: Largest size for the global reference (SCIP closes n <= 6 within a minute here).
+GLOBAL_MAX_N = 6
+GLOBAL_TIME_LIMIT = 60.0
+#: Largest size for the 30-start IPOPT peer (about 1-2 min per instance at n = 50).
+IPOPT_MAX_N = 50
+#: Relative objective difference below which two methods count as reaching the same optimum.
+SAME_TOL = 1e-6
 
 
 def random_instance(
@@ -102,10 +118,22 @@ def formation_methods(quick: bool = False) -> list[tuple[str, dict[str, Any]]]:
     for b in backends:
         methods.append((f"scp x1 {b}", {"method": "scp", "backend": b, "starts": 1}))
     methods.append(("scp quality", {"method": "scp"}))
+    from .ipopt_peer import casadi_available
+
+    if casadi_available():
+        methods.append(("ipopt x30", {"peer": "ipopt", "starts": 30}))
+    from ..formation.global_opt import scip_available
+
+    if scip_available() and not quick:
+        methods.append(("global", {"method": "global", "time_limit": GLOBAL_TIME_LIMIT}))
     return methods
 
 
 def _skip_reason(name: str, n: int) -> str | None:
+    if name == "global" and n > GLOBAL_MAX_N:
+        return f"skipped for n > {GLOBAL_MAX_N} (SCIP does not close the gap in a minute)"
+    if name.startswith("ipopt") and n > IPOPT_MAX_N:
+        return f"skipped for n > {IPOPT_MAX_N} (time budget)"
     if name == "slsqp x30" and n > SLSQP30_MAX_N:
         return f"skipped for n > {SLSQP30_MAX_N} (time budget)"
     if name.startswith("slsqp") and n > SLSQP_MAX_N:
@@ -138,6 +166,7 @@ def bench_formation(
     seed: int = 0,
     methods: list[tuple[str, dict[str, Any]]] | None = None,
     progress: Callable[[str], None] | None = None,
+    only: Sequence[str] | None = None,
 ) -> list[dict[str, Any]]:
     """Run the formation benchmark and return one row per (method, size).
 
@@ -156,6 +185,9 @@ def bench_formation(
         Override the method list (see :func:`formation_methods`).
     progress
         Called with a short message per (method, size).
+    only
+        Keep only the methods whose name starts with one of these (e.g.
+        ``["scp quality", "ipopt"]``).
 
     Returns
     -------
@@ -170,6 +202,13 @@ def bench_formation(
     if instances is None:
         instances = 2 if quick else 10
     methods = methods if methods is not None else formation_methods(quick)
+    if only:
+        methods = [m for m in methods if any(m[0].startswith(p) for p in only)]
+        if not methods:
+            raise InvalidInputError(
+                f"no formation method matches {list(only)}; known: "
+                + ", ".join(name for name, _ in formation_methods(quick))
+            )
     params = FormationParams()
     _warm_up(methods)
     rows: list[dict[str, Any]] = []
@@ -187,6 +226,9 @@ def bench_formation(
                 progress(f"n={n} {name}")
             runs = []
             for i, poly in enumerate(polys):
+                if kwargs.get("peer") == "ipopt":
+                    runs.append(_run_ipopt(problems[i], i, int(kwargs.get("starts", 30))))
+                    continue
                 t0 = time.perf_counter()
                 try:
                     res = solve_formation(poly, n, params=params, seed=0, **kwargs)
@@ -207,6 +249,8 @@ def bench_formation(
                         "solve": res.times["solve"],
                         "iterations": res.iterations,
                         "backend": res.backend,
+                        "bound": res.bound,
+                        "gap": res.gap,
                     }
                 )
             raw[name] = runs
@@ -216,15 +260,34 @@ def bench_formation(
                 r[i]["objective"] for r in raw.values() if len(r) == instances and r[i].get("ok")
             ]
             best.append(max(vals) if vals else math.nan)
+        cert = _certified(raw.get("global"), instances)
+        peer = _reference(raw.get("ipopt x30"), instances)
         for name, kwargs in methods:
             runs = raw[name]
             if not runs:
                 continue
             ok = [(i, r) for i, r in enumerate(runs) if r.get("ok")]
             ratios = [r["objective"] / best[i] for i, r in ok if math.isfinite(best[i])]
+            r_cert = [r["objective"] / cert[i] for i, r in ok if math.isfinite(cert[i])]
+            r_peer = [r["objective"] / peer[i] for i, r in ok if math.isfinite(peer[i])]
             times = [r["time"] for _, r in ok]
+            extra: dict[str, Any] = {}
+            if r_cert:
+                extra["ratio_certified"] = _stats(r_cert)
+                extra["certified_instances"] = len(r_cert)
+            if r_peer:
+                extra["ratio_ipopt"] = _stats(r_peer)
+                extra["ratio_ipopt_ge_0999"] = float(np.mean([x >= 0.999 for x in r_peer]))
+            if name.startswith("scp x1") and raw.get("slsqp x1"):
+                extra["same_start_vs_slsqp"] = _agreement(runs, raw["slsqp x1"])
+            if name == "global":
+                gaps = [r["gap"] for _, r in ok if r.get("gap") is not None]
+                extra["gap"] = _stats(gaps)
+                closed = [g <= SAME_TOL for g in gaps]
+                extra["closed_rate"] = float(np.mean(closed)) if gaps else None
             rows.append(
                 {
+                    **extra,
                     "kind": "formation",
                     "method": name,
                     "backend": kwargs.get("backend") or (ok[0][1]["backend"] if ok else None),
@@ -247,10 +310,76 @@ def bench_formation(
     return rows
 
 
+def _run_ipopt(problem: FormationProblem, i: int, starts: int) -> dict[str, Any]:
+    """One instance of the IPOPT peer, in the row format of the other methods."""
+    from .ipopt_peer import ipopt_multistart
+
+    t0 = time.perf_counter()
+    try:
+        peer = ipopt_multistart(problem, starts=starts, seed=0)
+    except Exception as exc:  # CasADi raises RuntimeError and friends
+        return {"ok": False, "reason": f"instance {i}: IPOPT raised {exc}".splitlines()[0]}
+    wall = time.perf_counter() - t0
+    if peer.positions is None:
+        return {"ok": False, "reason": f"instance {i}: no verified IPOPT answer"}
+    return {
+        "ok": True,
+        "reason": None,
+        "objective": peer.objective,
+        "time": wall,
+        "build": wall - peer.solve_time,
+        "solve": peer.solve_time,
+        "iterations": peer.iterations,
+        "backend": "casadi:ipopt",
+    }
+
+
+def _certified(runs: list[dict[str, Any]] | None, instances: int) -> list[float]:
+    """Per instance the certified optimum (global bound with gap <= SAME_TOL), else nan."""
+    out = [math.nan] * instances
+    for i, r in enumerate(runs or []):
+        if r.get("ok") and r.get("gap") is not None and r["gap"] <= SAME_TOL:
+            out[i] = float(r["bound"])
+    return out
+
+
+def _reference(runs: list[dict[str, Any]] | None, instances: int) -> list[float]:
+    out = [math.nan] * instances
+    for i, r in enumerate(runs or []):
+        if r.get("ok"):
+            out[i] = float(r["objective"])
+    return out
+
+
+def _agreement(scp: list[dict[str, Any]], slsqp: list[dict[str, Any]]) -> dict[str, Any]:
+    """How often single-start SCP and SLSQP (same first start) reach the same objective.
+
+    ``agree``: fraction of instances within :data:`SAME_TOL` relative; ``scp_higher`` /
+    ``slsqp_higher``: counts of the others; ``diff``: stats of the relative difference
+    ``|f_scp - f_slsqp| / max`` on the instances where they differ.
+    """
+    pairs = [
+        (a["objective"], b["objective"])
+        for a, b in zip(scp, slsqp, strict=False)
+        if a.get("ok") and b.get("ok")
+    ]
+    rel = [abs(a - b) / max(abs(a), abs(b), 1e-300) for a, b in pairs]
+    differ = [(a, b, d) for (a, b), d in zip(pairs, rel, strict=True) if d > SAME_TOL]
+    return {
+        "instances": len(pairs),
+        "agree": (len(pairs) - len(differ)) / len(pairs) if pairs else None,
+        "scp_higher": sum(a > b for a, b, _ in differ),
+        "slsqp_higher": sum(b > a for a, b, _ in differ),
+        "diff": _stats([d for _, _, d in differ]),
+    }
+
+
 def _warm_up(methods: list[tuple[str, dict[str, Any]]]) -> None:
     """Import every backend and solve one tiny instance, so no timing includes imports."""
     poly = ConvexPolygon([[0, 0], [3, 0], [3, 3], [0, 3]])
     for _, kwargs in methods:
+        if "peer" in kwargs or kwargs.get("method") == "global":
+            continue
         try:
             solve_formation(poly, 4, **{**kwargs, "starts": 1})
         except MrsConvexError as exc:
