@@ -497,6 +497,82 @@ def random_start(problem: FormationProblem, rng: np.random.Generator) -> FloatAr
     return np.repeat(problem.centroid[None, :], problem.n, axis=0)  # pragma: no cover
 
 
+#: Above this many robots the start set is the large-team one (:func:`large_team_starts`);
+#: up to it the start set, and so every formation of up to 20 robots, is unchanged.
+LARGE_TEAM_N = 20
+
+
+def hex_start(
+    problem: FormationProblem, angle: float, offset: tuple[float, float]
+) -> FloatArray | None:
+    """n points of a hexagonal lattice clipped to the object, boundary first.
+
+    The lattice (spacing ``a``, rotated by ``angle``, shifted by ``offset`` in units of
+    ``a``, about c_o) is the densest packing at mutual distance ``a``; ``a`` is the
+    largest spacing (bisection, at least d_r when the object has room) for which n
+    lattice points lie in the eroded object. Of the lattice points inside, the n
+    farthest from c_o are kept (Eq. 2.1 rewards distance from c_o), so the start is a
+    full outer layer and a packed interior. ``None`` if no spacing >= 0.5 d_r fits n.
+    """
+    n = problem.n
+    d_r = problem.params.d_r
+    c = problem.centroid
+    rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    basis = rot @ np.array([[1.0, 0.5], [0.0, math.sqrt(3.0) / 2.0]])
+    radius = float(np.max(np.linalg.norm(problem.polygon.vertices - c, axis=1)))
+
+    def inside(a: float) -> FloatArray:
+        m = math.ceil(radius / (a * math.sqrt(3.0) / 2.0)) + 2
+        ij = np.stack(np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1)), -1).reshape(-1, 2)
+        pts = c + a * ((ij + np.asarray(offset)) @ basis.T)
+        ok = np.all(pts @ problem.normals.T - problem.offsets >= 1e-9, axis=1)
+        return pts[ok]
+
+    lo, hi = 0.5 * d_r, 2.0 * radius + d_r
+    if inside(lo).shape[0] < n:
+        return None
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if inside(mid).shape[0] >= n:
+            lo = mid
+        else:
+            hi = mid
+    pts = inside(lo)
+    far = np.argsort(-np.linalg.norm(pts - c, axis=1), kind="stable")[:n]
+    return pts[far]
+
+
+def large_team_starts(
+    problem: FormationProblem, count: int, seed: int = 0
+) -> list[tuple[str, FloatArray]]:
+    """Start set for more than :data:`LARGE_TEAM_N` robots: rings, hexagonal packings, random.
+
+    For large teams one ring of robots along the boundary (the ``shape``/``circle``
+    starts of :func:`structured_starts`) usually cannot hold n at d_r, and restoring
+    feasibility from it fails (measured: 7 of the 12 starts at n = 50). Instead: the nested
+    ``rings`` (:func:`ring_start`), hexagonal packings (:func:`hex_start`) at four lattice
+    rotations and two offsets, boundary first, and random formations from ``seed``,
+    interleaved one structured, one random.
+    """
+    structured: list[tuple[str, FloatArray]] = [("rings", ring_start(problem))]
+    for k in range(8):
+        angle = (k % 4) * math.pi / 12.0  # 0, 15, 30, 45 degrees (the lattice has 60-fold)
+        offset = (0.0, 0.0) if k < 4 else (0.5, 1.0 / 3.0)
+        q = hex_start(problem, angle, offset)
+        if q is not None:
+            structured.append((f"hex(angle={math.degrees(angle):.0f}, offset={offset})", q))
+    rng = np.random.default_rng(seed)
+    out: list[tuple[str, FloatArray]] = []
+    k_random = 0
+    for i in range(count):
+        if i % 2 == 0 and structured:
+            out.append(structured.pop(0))
+        else:
+            out.append((f"random({k_random})", random_start(problem, rng)))
+            k_random += 1
+    return out
+
+
 def structured_starts(
     problem: FormationProblem, count: int, seed: int = 0
 ) -> list[tuple[str, FloatArray]]:
@@ -507,6 +583,8 @@ def structured_starts(
     at d_r spacing (placed first when one ring of the object's shape cannot hold n). The
     rest are uniform random formations from ``numpy.random.default_rng(seed)``.
 
+    Above :data:`LARGE_TEAM_N` robots the set is :func:`large_team_starts`.
+
     Returns
     -------
     list of (label, (n, 2) array)
@@ -514,6 +592,8 @@ def structured_starts(
         feasibility first).
     """
     n = problem.n
+    if n > LARGE_TEAM_N:
+        return large_team_starts(problem, count, seed)
     c = problem.centroid
     rad = _clearance_at_centroid(problem)
     v = problem.polygon.vertices
