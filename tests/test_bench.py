@@ -64,3 +64,28 @@ def test_bench_renders_foreign_rows() -> None:
     assert "safety" in text and "0.10" in text  # 1e-4 s shown as 0.10 ms
     fig = bench.plot_report(report)
     assert len(fig.axes[0].lines) == 1
+
+
+def test_bench_formation_references_certified_ipopt_and_agreement() -> None:
+    # issue 17: the global reference (ratio to the certified optimum), the IPOPT peer
+    # and issue 14.9: how often SCP and SLSQP from the same start agree
+    report = bench.run(
+        "formation", sizes=[4], instances=2,
+        methods=["slsqp x1", "scp x1 qpsolvers:daqp", "scp quality", "ipopt", "global"],
+    )  # fmt: skip
+    table = bench.format_table(report)
+    assert "to certified optimum" in table and "same start as slsqp x1" in table
+    rows = {r["method"]: r for r in report["rows"]}
+    assert set(rows) == {"slsqp x1", "scp x1 qpsolvers:daqp", "scp quality", "ipopt x30", "global"}
+    glob = rows["global"]
+    assert glob["closed_rate"] == 1.0 and glob["gap"]["max"] <= 1e-6
+    for r in rows.values():
+        assert r["certified_instances"] == 2
+        assert r["ratio_certified"]["max"] <= 1.0 + 1e-6
+        assert r["ratio_ipopt"]["min"] > 0.5
+    assert rows["scp quality"]["ratio_certified"]["min"] >= 1.0 - 1e-6
+    agree = rows["scp x1 qpsolvers:daqp"]["same_start_vs_slsqp"]
+    assert agree["instances"] == 2 and 0.0 <= agree["agree"] <= 1.0
+    assert agree["scp_higher"] + agree["slsqp_higher"] == round(2 * (1 - agree["agree"]))
+    with pytest.raises(ValueError, match="no formation method matches"):
+        bench.run("formation", sizes=[4], instances=1, methods=["nonsense"])
