@@ -3,9 +3,11 @@
 Optional (extra ``mrs_convex[ipopt]``): used by ``mrs-convex bench formation`` when
 CasADi is installed, never by the package itself.
 
-The NLP: robots are relabelled in the start's angular order (:func:`formation_order`;
-they are interchangeable), so that the edges of Eq. 2.2-2.3 join variables i and i+1
-(and n and 1). With ``p_i = q_i - c_o`` the objective is Eq. 2.1 on that labelling,
+Starts: 30 uniform random formations in the object (its own seeded stream, not the
+package's start set). The NLP: robots are relabelled in the start's angular order
+(:func:`formation_order`; they are interchangeable), so that the edges of Eq. 2.2-2.3
+join variables i and i+1 (and n and 1). With ``p_i = q_i - c_o`` the objective is
+Eq. 2.1 on that labelling,
 
 .. math::  f(p) = \\sum_i \\frac{\\sqrt{(p_i \\times p_{i+1})^2 + \\epsilon^2}}
            {\\|p_{i+1} - p_i\\|} + \\omega \\sum_i \\|p_i\\|^2
@@ -35,7 +37,7 @@ from ..formation.problem import (
     FormationProblem,
     formation_objective,
     formation_order,
-    structured_starts,
+    random_start,
 )
 
 __all__ = ["IpoptPeer", "casadi_available", "ipopt_multistart"]
@@ -124,14 +126,18 @@ def _build(problem: FormationProblem) -> tuple[Any, dict[str, Any]]:
 
 
 def ipopt_multistart(problem: FormationProblem, starts: int = 30, seed: int = 0) -> IpoptPeer:
-    """Best of ``starts`` IPOPT solves from the package's start set (same seeds).
+    """Best of ``starts`` IPOPT solves from uniform random formations.
+
+    The starts are :func:`~mrs_convex.formation.problem.random_start` draws from
+    ``numpy.random.default_rng([seed, 17])``: independent of the package's own start set,
+    so that the peer does not move when that set is changed.
 
     Parameters
     ----------
     problem
         The instance.
     starts
-        Number of starts (:func:`~mrs_convex.formation.problem.structured_starts`).
+        Number of starts.
     seed
         Seed of the random starts.
     """
@@ -140,8 +146,10 @@ def ipopt_multistart(problem: FormationProblem, starts: int = 30, seed: int = 0)
     w = problem.params.w
     best = IpoptPeer(None, -np.inf, "", 0.0, 0, 0)
     t_solve = 0.0
-    for label, q0 in structured_starts(problem, starts, seed=seed):
-        q = np.asarray(q0, dtype=float)
+    rng = np.random.default_rng([seed, 17])
+    for k in range(starts):
+        label = f"random({k})"
+        q = random_start(problem, rng)
         iters = 0
         for _ in range(_ROUNDS):
             order = formation_order(q, c)
