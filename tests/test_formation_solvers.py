@@ -153,3 +153,28 @@ def test_large_team_is_feasible() -> None:
     res = solve_formation(poly, 60, starts=1)
     assert res.max_violation <= VERIFY_TOL
     assert res.backend == "qpsolvers:piqp"
+
+
+def test_large_team_starts_and_polish() -> None:
+    # issue 17: above 20 robots the start set is rings + hexagonal packings + random,
+    # and the quality default polishes the best results by perturbation (kicks)
+    from mrs_convex.bench.formation import random_instance
+    from mrs_convex.formation import default_kicks, default_starts
+    from mrs_convex.formation.problem import FormationProblem, hex_start, structured_starts
+
+    n = 24
+    poly = random_instance(n, 0)
+    prob = FormationProblem.create(poly, n)
+    q = hex_start(prob, 0.3, (0.5, 1 / 3))
+    assert q is not None and q.shape == (n, 2)
+    assert prob.residuals(q)["boundary"] == 0.0 and prob.residuals(q)["pairwise"] == 0.0
+    labels = [label for label, _ in structured_starts(prob, 12)]
+    assert labels[0] == "rings" and sum(lab.startswith("hex") for lab in labels) == 5
+    assert not any(lab.startswith(("shape", "circle")) for lab in labels)
+    assert default_starts(n) == 12 and default_kicks(n) == 24 and default_kicks(20) == 0
+    plain = solve_formation(poly, n, starts=12)  # the same starts, no polish
+    res = solve_formation(poly, n)
+    assert sum(s["start"].startswith("kick") for s in res.starts) == 24
+    assert res.max_violation <= 1e-6
+    assert res.objective >= plain.objective - 1e-9
+    assert res.objective > plain.objective * (1 + 1e-4)  # measured +0.12 % on this instance
