@@ -196,7 +196,9 @@ def bench_formation(
         ``time`` (stats), ``build``, ``solve``, ``overhead`` (medians, s),
         ``iterations`` (median), ``ratio`` (stats of objective / best on the instance),
         ``ratio_ge_0999`` (fraction of instances with ratio >= 0.999), ``feasible_rate``,
-        ``failures`` (list of reasons) and ``skipped`` (reason or None).
+        ``failures`` (list of reasons), ``skipped`` (reason or None) and ``objectives``
+        (per instance, None where the method failed); with the references also
+        ``ratio_certified``, ``ratio_ipopt``, ``same_start_vs_slsqp`` (module docstring).
     """
     sizes = tuple(sizes) if sizes else (QUICK_SIZES if quick else DEFAULT_SIZES)
     if instances is None:
@@ -285,6 +287,7 @@ def bench_formation(
                 extra["gap"] = _stats(gaps)
                 closed = [g <= SAME_TOL for g in gaps]
                 extra["closed_rate"] = float(np.mean(closed)) if gaps else None
+            extra["objectives"] = [r.get("objective") if r.get("ok") else None for r in runs]
             rows.append(
                 {
                     **extra,
