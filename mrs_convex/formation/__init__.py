@@ -20,7 +20,8 @@ Methods and backends
     warm-starts SCIP (``pyscipopt``, extra ``mrs_convex[global]``), which solves Eq. 2.12
     / 3.2 by spatial branch and bound; the result carries ``bound`` (certified upper
     bound on Eq. 2.1) and ``gap``. ``time_limit`` (s, default 60) stops it with the best
-    bound reached. Closes within a minute up to about n = 6 on a 2-core machine.
+    bound reached. Closes within a minute up to about n = 6 on a 2-core machine (9 of
+    10 benchmark instances at n = 6, every one at n = 4 and 5).
 
 :func:`bound` scores a formation found elsewhere: the certified bound and its gap.
 

@@ -54,9 +54,11 @@ of the warm start (the SCP answer) and SCIP's incumbent, polished by SCP so that
 passes the package's own residual check; its objective is re-evaluated by
 :func:`~.problem.formation_objective`, and ``gap = (bound - objective) / objective``.
 
-Measured on a 2-core Xeon (``mrs-convex bench formation --global``): n = 3-4 in well
-under a second, n = 5 in seconds, n = 6 in tens of seconds; n >= 7 rarely closes the
-gap within a minute (then the time limit returns the best bound with its gap).
+Measured on the 2-core Xeon of the README (``mrs-convex bench formation --sizes 4,5,6
+--instances 10 --methods global``, other jobs running, SCP warm start included): median
+4.5 s at n = 4, 12.3 s at n = 5, 30.7 s at n = 6, every instance closed to a gap below
+1e-9 except one at n = 6 that hit the 60 s limit (gap 1.7e-2). On an idle machine n = 3
+takes about 0.5 s, n = 4 1-2 s, n = 6 about 8 s. Beyond n = 6 expect the time limit.
 """
 
 from __future__ import annotations
