@@ -218,44 +218,22 @@ def bench_formation(
         polys = [random_instance(n, seed + i, params=params) for i in range(instances)]
         problems = [FormationProblem.create(p, n, params=params) for p in polys]
         raw: dict[str, list[dict[str, Any]]] = {}
+        active = []
         for name, kwargs in methods:
             skip = _skip_reason(name, n)
             if skip is not None:
                 raw[name] = []
                 rows.append(_empty_row(name, kwargs, n, instances, skip))
-                continue
+            else:
+                raw[name] = []
+                active.append((name, kwargs))
+        # Instances outer, methods inner: a change of the machine's load during the run
+        # (other jobs) then affects every method alike, so time ratios stay fair.
+        for i, poly in enumerate(polys):
             if progress:
-                progress(f"n={n} {name}")
-            runs = []
-            for i, poly in enumerate(polys):
-                if kwargs.get("peer") == "ipopt":
-                    runs.append(_run_ipopt(problems[i], i, int(kwargs.get("starts", 30))))
-                    continue
-                t0 = time.perf_counter()
-                try:
-                    res = solve_formation(poly, n, params=params, seed=0, **kwargs)
-                except MrsConvexError as exc:
-                    runs.append({"ok": False, "reason": f"instance {i}: {exc}".splitlines()[0]})
-                    continue
-                wall = time.perf_counter() - t0
-                viol = problems[i].max_violation(res.positions)
-                runs.append(
-                    {
-                        "ok": viol <= VERIFY_TOL,
-                        "reason": None
-                        if viol <= VERIFY_TOL
-                        else f"instance {i}: residual {viol:.2g}",
-                        "objective": res.objective,
-                        "time": wall,
-                        "build": res.times["build"],
-                        "solve": res.times["solve"],
-                        "iterations": res.iterations,
-                        "backend": res.backend,
-                        "bound": res.bound,
-                        "gap": res.gap,
-                    }
-                )
-            raw[name] = runs
+                progress(f"n={n} instance {i}")
+            for name, kwargs in active:
+                raw[name].append(_run_method(poly, n, params, problems[i], i, kwargs))
         best = []
         for i in range(instances):
             vals = [
@@ -311,6 +289,38 @@ def bench_formation(
                 }
             )
     return rows
+
+
+def _run_method(
+    poly: ConvexPolygon,
+    n: int,
+    params: FormationParams,
+    problem: FormationProblem,
+    i: int,
+    kwargs: dict[str, Any],
+) -> dict[str, Any]:
+    """One (method, instance) of the benchmark as a raw record."""
+    if kwargs.get("peer") == "ipopt":
+        return _run_ipopt(problem, i, int(kwargs.get("starts", 30)))
+    t0 = time.perf_counter()
+    try:
+        res = solve_formation(poly, n, params=params, seed=0, **kwargs)
+    except MrsConvexError as exc:
+        return {"ok": False, "reason": f"instance {i}: {exc}".splitlines()[0]}
+    wall = time.perf_counter() - t0
+    viol = problem.max_violation(res.positions)
+    return {
+        "ok": viol <= VERIFY_TOL,
+        "reason": None if viol <= VERIFY_TOL else f"instance {i}: residual {viol:.2g}",
+        "objective": res.objective,
+        "time": wall,
+        "build": res.times["build"],
+        "solve": res.times["solve"],
+        "iterations": res.iterations,
+        "backend": res.backend,
+        "bound": res.bound,
+        "gap": res.gap,
+    }
 
 
 def _run_ipopt(problem: FormationProblem, i: int, starts: int) -> dict[str, Any]:
