@@ -28,6 +28,7 @@ from .exceptions import InvalidInputError
 
 __all__ = [
     "DEFAULT_MAX_STEPS",
+    "ESCAPE_MODES",
     "DynamicsParams",
     "FormationParams",
     "IAPFParams",
@@ -198,6 +199,10 @@ class IAPFParams(_Params):
         return cls(**{"k_att": 15.0, **overrides})
 
 
+#: The escape modes of :attr:`MotionParams.escape`.
+ESCAPE_MODES = ("thesis", "planned")
+
+
 @dataclass(frozen=True, kw_only=True)
 class MotionParams(_Params):
     """Integration step and the conditions of Sec. 3.6 that the thesis leaves unquantified.
@@ -233,6 +238,16 @@ class MotionParams(_Params):
         (each robot's repositioning and each transport leg; the mission's ``max_time``
         too, see :func:`check_step_budget`). Default :data:`DEFAULT_MAX_STEPS` (10^6);
         more is refused on construction unless ``max_steps`` is raised explicitly.
+    escape
+        What happens at a trap (beyond the thesis). ``"thesis"``: the local rule of
+        Sec. 3.4 (one robot) / Sec. 4.2 (the MRS) alone, within ``max_escapes``.
+        ``"planned"`` (the default): the thesis's rule first, and the complete planner of
+        :mod:`mrs_convex.planning` when that rule has no usable candidate, when a trap
+        repeats (the same obstacles, within their repulsive range of an earlier trap) or
+        when ``max_escapes`` is spent; its waypoints become successive temporary targets,
+        and a proof that no path exists fails the stage with kind ``"no_path"``
+        (:class:`mrs_convex.sim.escape.EscapePolicy`). paper_repro's thesis figures use
+        ``"thesis"``.
     """
 
     dt: float = 0.002
@@ -244,8 +259,13 @@ class MotionParams(_Params):
     max_time: float = 30.0
     max_escapes: int = 10
     max_steps: int = DEFAULT_MAX_STEPS
+    escape: str = "planned"
 
     def __post_init__(self) -> None:
+        if self.escape not in ESCAPE_MODES:
+            raise InvalidInputError(
+                f"MotionParams.escape must be one of {list(ESCAPE_MODES)}, got {self.escape!r}"
+            )
         _check_positive(
             self,
             "dt",

@@ -546,8 +546,12 @@ class MoverController:
         supports: FloatArray,
         iapf: IAPFParams,
         motion: MotionParams,
+        *,
+        keep: float | None = None,
     ) -> None:
         self.robot = robot
+        #: Centre distance the planned escape keeps (the safety filter's clearance, or rho_c).
+        self.keep = iapf.rho_c if keep is None else max(float(keep), iapf.rho_c)
         self.row = row
         self.robot_ids = tuple(robot_ids)
         self.target = np.array(target, dtype=float)
@@ -605,6 +609,39 @@ class MoverController:
                 "the robot radius)"
             )
         return msg
+
+    # -- the planned escape (sim.escape.PlanningChooser, beyond the thesis) ---------------
+    @property
+    def subject(self) -> str:
+        return f"robot {self.robot}"
+
+    @property
+    def trap_radius(self) -> float:
+        """Two traps within the repulsive range rho_o sharing an obstacle are one trap."""
+        return self.iapf.rho_o
+
+    def plan(self, state: State, real_goal: FloatArray) -> Any:
+        """Shortest collision-free path to the target (:func:`planning.plan_robot_escape`).
+
+        Free space: the object (the boundary monitor's limit) minus the discs of radius
+        rho_c (the safety filter's clearance when it is larger) around the environment obstacles, the failed and the waiting robots, inside
+        the balance cone of Sec. 3.5 when the other supports do not hold c_o alone. Long
+        legs are split at rho_o: the repulsion of Eq. 3.9 scales with rho_att^n, so a
+        near waypoint keeps the field's saddle points away.
+        """
+        from .planning import PlannerParams, plan_robot_escape  # scipy.sparse: lazily
+
+        return plan_robot_escape(
+            state.positions[self.row],
+            real_goal,
+            self.polygon,
+            self.obs,
+            self.labels,
+            rho_c=self.keep,
+            params=PlannerParams(max_step=self.iapf.rho_o),
+            supports=self.supports,
+            centroid=self.c_o,
+        )
 
     # -- Sec. 3.4 (sim.escape.TargetChooser) ------------------------------------------------
     def involved(self, state: State) -> tuple[str, ...]:
@@ -683,8 +720,9 @@ def _move_robot(
     t_start: float,
 ) -> RobotMove:
     """Simulate one robot's IAPF repositioning (Sec. 3.3-3.6) on the kernel."""
+    keep = getattr(safety_filter, "rho", None)  # the filter's barrier radius
     ctrl = MoverController(
-        robot, row, robot_ids, target, polygon, obs, obs_labels, supports, iapf, motion
+        robot, row, robot_ids, target, polygon, obs, obs_labels, supports, iapf, motion, keep=keep
     )
     rows = [row]
     monitors = (

@@ -724,7 +724,7 @@ def transport(
         filt = SafetyFilter(safety, iapf, motion.dt)
     keep = iapf.rho_c if safety is None or safety.clearance is None else safety.clearance
 
-    ctrl = RigidBodyController(ids, obs, iapf, motion)
+    ctrl = RigidBodyController(ids, obs, iapf, motion, keep=keep)
     # Boundary and balance are invariant under the rigid translation of Sec. 4.1: only the
     # clearance is monitored (the mission measures the others at the start).
     clearance_monitor = Clearance(xy, labels, range(n), ids, iapf.rho_c, tol=_COLLISION_TOL)
@@ -779,8 +779,12 @@ class RigidBodyController:
         obstacles: Sequence[Obstacle],
         iapf: IAPFParams,
         motion: MotionParams,
+        *,
+        keep: float | None = None,
     ) -> None:
         self.robot_ids = tuple(robot_ids)
+        #: Centre distance the planned escape keeps (the safety filter's clearance, or rho_c).
+        self.keep = iapf.rho_c if keep is None else max(float(keep), iapf.rho_c)
         self.obstacles = list(obstacles)
         self.labels = [o.label for o in self.obstacles]
         self.xy = obstacle_array(self.obstacles)
@@ -811,6 +815,34 @@ class RigidBodyController:
                 f"(max_escapes = {self.motion.max_escapes})"
             )
         return "trapped with no robot inside any repulsive range (nothing to escape)"
+
+    # -- the planned escape (sim.escape.PlanningChooser, beyond the thesis) ---------------
+    subject = "the MRS"
+
+    @property
+    def trap_radius(self) -> float:
+        """Two traps of the centroid within rho_o sharing an obstacle are one trap."""
+        return self.iapf.rho_o
+
+    def plan(self, state: State, real_goal: FloatArray) -> Any:
+        """Shortest path of the centroid (:func:`planning.plan_transport_escape`).
+
+        The configuration-space obstacles of the rigidly translating MRS: a disc of
+        radius rho_c (the safety filter's clearance when it is larger) at ``o - (q_i - c)``
+        for every robot i and obstacle o (exact for translation). Long legs are split at rho_o (see ``MoverController.plan``).
+        """
+        from .planning import PlannerParams, plan_transport_escape  # scipy.sparse: lazily
+
+        return plan_transport_escape(
+            state.centroid,
+            real_goal,
+            state.positions,
+            self.xy,
+            self.labels,
+            rho_c=self.keep,
+            robot_ids=self.robot_ids,
+            params=PlannerParams(max_step=self.iapf.rho_o),
+        )
 
     # -- Sec. 4.2 (sim.escape.TargetChooser) ------------------------------------------------
     def _in_range(self, state: State) -> NDArray[np.bool_]:

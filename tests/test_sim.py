@@ -186,11 +186,11 @@ SQ6 = ConvexPolygon([[0, 0], [6, 0], [6, 6], [0, 6]])
 C = Obstacle("C", [3.0, 3.0])  # right on the line from (1, 3) to the target (5, 3)
 
 
-def trap_run(max_escapes: int):
+def trap_run(max_escapes: int, escape: str = "thesis"):
     q = np.array([[1.0, 3.0], [1.5, 5.0], [4.5, 5.0], [3.0, 0.8]])
     obs = np.vstack([C.position, q[1:]])
     labels = ["C", "robot 2", "robot 3", "robot 4"]
-    motion = MotionParams(max_escapes=max_escapes)
+    motion = MotionParams(max_escapes=max_escapes, escape=escape)
     target = np.array([5.0, 3.0])
     ctrl = MoverController(1, 0, (1, 2, 3, 4), target, SQ6, obs, labels, q[1:], P, motion)
     return simulate(
@@ -231,6 +231,25 @@ def test_escape_budget_spent_is_a_trapped_failure_naming_the_obstacle() -> None:
     assert (traj.failure.kind, traj.failure.obstacles, traj.failure.robot) == ("trapped", ("C",), 1)
     assert [e.kind for e in traj.events] == ["local_minimum", "failure"]
     assert traj.temporary_targets == []
+
+
+def test_planned_escape_plans_when_the_budget_is_spent() -> None:
+    """max_escapes = 0: the thesis rule may take no target; "planned" calls the planner."""
+    traj = trap_run(max_escapes=0, escape="planned")
+    assert traj.success, traj.failure
+    kinds = [e.kind for e in traj.events]
+    assert kinds[:2] == ["local_minimum", "plan"] and kinds[-2:] == ["escaped", "reached"]
+    plan = traj.events[1]
+    assert plan.by == ("C",) and plan.detail["why"] == "escape budget spent"
+    wps = np.array(plan.detail["waypoints"])
+    np.testing.assert_allclose(wps[-1], [5.0, 3.0])
+    # every waypoint but the goal was a temporary target, in order, each reached
+    tts = traj.temporary_targets
+    assert [tt.rule for tt in tts] == ["planned"] * (len(wps) - 1)
+    np.testing.assert_allclose([tt.target for tt in tts], wps[:-1])
+    assert all(tt.reached_t is not None for tt in tts)
+    # the path keeps rho_c from C (the monitor would have failed the run otherwise)
+    assert np.min(np.linalg.norm(traj.positions[:, 0] - C.position, axis=1)) > P.rho_c
 
 
 # -- the stage records built on the kernel ---------------------------------------------------

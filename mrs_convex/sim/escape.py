@@ -17,6 +17,31 @@ The controller supplies what is stage-specific (:class:`TargetChooser`): which o
 are involved, and how a target is chosen -- the four steps of Sec. 3.4 for one robot,
 those of Sec. 4.2 for the whole MRS.
 
+Planned escape (``motion.escape == "planned"``, beyond the thesis)
+-----------------------------------------------------------------
+The thesis's rules are local, so they can give up (no feasible candidate), cycle between
+two traps, or spend the budget while a way around is open. In ``"planned"`` mode the
+policy keeps the thesis's rule for a first trap and calls the controller's complete
+planner (:meth:`TargetChooser.plan`, :mod:`mrs_convex.planning`) when
+
+* the thesis's rule has no usable candidate;
+* a trap *repeats*: it lies within ``chooser.trap_radius`` (the repulsive range rho_o)
+  of an earlier trap of this run and shares an involved obstacle with it (the memory of
+  traps, :attr:`EscapePolicy.traps`) -- the signature of a cycle;
+* the budget ``motion.max_escapes`` of thesis temporary targets is spent;
+* the point is trapped again while it follows a plan (the plan is recomputed from here).
+
+A plan's waypoints (start excluded, goal last) become successive temporary targets
+(``rule = "planned"``, one :class:`TemporaryTarget` each): reaching one (the same
+reaching-temporary-target condition, ``motion.temp_tol``) hands out the next; reaching
+the last temporary one restores the real goal (``escaped``). Each plan raises a ``plan``
+event (waypoints, length, the obstacles it passes). A plan that proves no path exists
+ends the run with a failure of kind ``"no_path"`` naming the enclosing obstacles
+(``Plan.explain``); a planner that can neither find nor refute a path, or more than
+``max(1, motion.max_escapes)`` plans, end it with ``"plan_failed"``. The targets are
+positions: the controller's command law (and the safety filter on every command) moves
+the point toward them whatever its dynamics.
+
 Two stall rules exist, for a reason. A single robot in a steep repulsive field under
 explicit Euler settles into a period-2 oscillation *across* its trap; measuring progress
 toward the goal (:class:`ProgressStall`, the robot got no closer than it had been by
@@ -39,6 +64,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..events import Event, Failure, RobotId
+from ..exceptions import InvalidInputError
 from ..iapf import StallDetector, local_minimum_condition, reaching_target_condition
 from ..params import MotionParams
 from .trajectory import TemporaryTarget
@@ -47,6 +73,7 @@ __all__ = [
     "DisplacementStall",
     "EscapeChoice",
     "EscapePolicy",
+    "PlanningChooser",
     "ProgressStall",
     "StallRule",
     "TargetChooser",
@@ -185,6 +212,19 @@ class TargetChooser(Protocol):
         ...
 
 
+class PlanningChooser(TargetChooser, Protocol):
+    """A :class:`TargetChooser` that can also plan globally (``motion.escape = "planned"``)."""
+
+    #: Who moves, for the failure sentence ("robot 3", "the MRS").
+    subject: str
+    #: Two traps closer than this (and sharing an obstacle) are the same trap, m.
+    trap_radius: float
+
+    def plan(self, state: Any, real_goal: FloatArray) -> Any:
+        """A :class:`mrs_convex.planning.Plan` from the controlled point to ``real_goal``."""
+        ...
+
+
 class EscapePolicy:
     """Local minimum -> temporary target -> escaped, within a budget (module docstring).
 
@@ -198,6 +238,9 @@ class EscapePolicy:
         ``force_tol``, ``goal_tol``, ``temp_tol``, ``stall_*`` and ``max_escapes``.
     stall
         ``"progress"`` or ``"displacement"`` (see the module docstring), or a rule.
+    mode
+        ``"thesis"`` or ``"planned"``; default ``motion.escape``. ``"planned"`` needs a
+        chooser with a ``plan`` method (else it acts as ``"thesis"``).
     """
 
     def __init__(
@@ -207,7 +250,12 @@ class EscapePolicy:
         motion: MotionParams,
         *,
         stall: str | StallRule = "progress",
+        mode: str | None = None,
     ) -> None:
+        self.mode = getattr(motion, "escape", "thesis") if mode is None else mode
+        if self.mode not in ("thesis", "planned"):
+            raise InvalidInputError(f"escape mode must be 'thesis' or 'planned', got {mode!r}")
+        self.can_plan = self.mode == "planned" and callable(getattr(chooser, "plan", None))
         self.chooser = chooser
         self.goal = np.array(goal, dtype=float)
         self.motion = motion
@@ -215,11 +263,24 @@ class EscapePolicy:
         self.active = self.goal.copy()
         self.temp: TemporaryTarget | None = None
         self.targets: list[TemporaryTarget] = []
+        #: Temporary targets chosen by the thesis's rule (the ``max_escapes`` budget).
+        self.n_rule = 0
+        #: The memory of traps: (point, involved obstacles) of every trap so far.
+        self.traps: list[tuple[FloatArray, frozenset[str]]] = []
+        #: Plans computed so far (:class:`mrs_convex.planning.Plan`).
+        self.plans: list[Any] = []
+        self._wps: FloatArray | None = None  # the plan being followed
+        self._k = 0  # index of its current waypoint
 
     @property
     def escapes(self) -> int:
-        """Temporary targets taken so far."""
+        """Temporary targets taken so far (the thesis's and the plans' waypoints)."""
         return len(self.targets)
+
+    @property
+    def following(self) -> bool:
+        """Whether the active goal is a waypoint of a plan."""
+        return self._wps is not None
 
     def check_escaped(self, t: float, state: Any, events: list[Event]) -> bool:
         """Reaching-temporary-target condition (Sec. 3.6): restore the real goal."""
@@ -231,6 +292,18 @@ class EscapePolicy:
             return False
         done = replace(temp, reached_t=t)
         self.targets[-1] = done
+        if self._wps is not None:
+            wps = self._wps
+            k = self._k + 1
+            # skip waypoints already within reach (never the last one: it is the goal)
+            while k < wps.shape[0] - 1 and reaching_target_condition(
+                point, wps[k], self.motion.temp_tol
+            ):
+                k += 1
+            if k < wps.shape[0] - 1:
+                self._take_waypoint(t, k, temp.involved)
+                return True
+            self._wps = None
         events.append(
             Event(
                 "escaped",
@@ -274,13 +347,32 @@ class EscapePolicy:
             )
         )
         logger.info("%s trapped at t=%.3f s (|F| = %.3g) by %s", _who(robot), t, force, by)
-        if self.escapes >= self.motion.max_escapes:
+        repeat = self._repeats(point, by)
+        self.traps.append((np.array(point, dtype=float), frozenset(by)))
+        if self.can_plan:
+            why = None
+            if self._wps is not None:
+                why = "trapped on the plan"
+            elif repeat:
+                why = "trap repeats"
+            elif self.n_rule >= self.motion.max_escapes:
+                why = "escape budget spent"
+            if why is not None:
+                planned = self._plan(t, state, by, why, events)
+                if planned is not None:
+                    return planned
+        if self.n_rule >= self.motion.max_escapes:
             msg = self.chooser.failure_message("trapped", state, self.escapes, None)
             return False, Failure("trapped", t, robot, by, msg)
         choice = self.chooser.choose(state, self.goal, self.active, self.targets)
         if choice.target is None:
+            if self.can_plan:
+                planned = self._plan(t, state, by, f"thesis rule: {choice.reason}", events)
+                if planned is not None:
+                    return planned
             msg = self.chooser.failure_message("no_escape", state, self.escapes, choice.reason)
             return False, Failure("no_escape", t, robot, by, msg)
+        self.n_rule += 1
         tt = TemporaryTarget(
             t=t,
             target=np.array(choice.target, dtype=float),
@@ -301,6 +393,97 @@ class EscapePolicy:
         self.stall.reset()
         events.append(Event("temporary_target", robot, t, choice.event_by, choice.event_detail))
         return True, None
+
+    # -- the planned escape (module docstring) ---------------------------------------------
+    def _repeats(self, point: FloatArray, by: tuple[str, ...]) -> bool:
+        """Whether a trap at ``point`` held by ``by`` repeats an earlier one."""
+        radius = float(getattr(self.chooser, "trap_radius", 0.0))
+        if not self.traps or not by or radius <= 0:
+            return False
+        now = set(by)
+        return any(
+            float(np.linalg.norm(point - p)) <= radius and bool(now & o) for p, o in self.traps
+        )
+
+    def _plan(
+        self, t: float, state: Any, by: tuple[str, ...], why: str, events: list[Event]
+    ) -> tuple[bool, Failure | None] | None:
+        """Run the planner at a trap: follow its waypoints, or fail with its reason.
+
+        ``None`` when planning cannot help: the straight way to the goal is free and the
+        point already heads for the goal (the trap is the field's, not the obstacles'
+        geometry, e.g. a target inside the edge field of Eq. 3.10); the thesis's rule
+        and its failures then decide.
+        """
+        chooser: Any = self.chooser
+        robot = chooser.robot
+        subject = str(getattr(chooser, "subject", _who(robot)))
+        budget = max(1, self.motion.max_escapes)
+        if len(self.plans) >= budget:
+            msg = (
+                f"{subject} trapped again after {len(self.plans)} planned escape(s) "
+                f"(at most max(1, motion.max_escapes) = {budget}; last: {why})"
+            )
+            return False, Failure("plan_failed", t, robot, by, msg)
+        plan = chooser.plan(state, self.goal)
+        self.plans.append(plan)
+        logger.info("%s: %s (%s)", subject, plan.explain(subject), why)
+        if plan.status == "no_path":
+            blocking = tuple(plan.blocking) or by
+            return False, Failure("no_path", t, robot, blocking, plan.explain(subject))
+        if plan.status != "path":
+            return False, Failure("plan_failed", t, robot, by, f"{subject}: {plan.explain()}")
+        wps = np.asarray(plan.waypoints, dtype=float).reshape(-1, 2)
+        if not plan.passes and self.temp is None and self._wps is None:
+            return None  # the straight way to the goal is free, and the point heads for it
+        events.append(
+            Event(
+                "plan",
+                robot,
+                t,
+                tuple(plan.passes),
+                {
+                    "why": why,
+                    "waypoints": wps.tolist(),
+                    "length": float(plan.length),
+                    "passes": list(plan.passes),
+                    "clearance": float(plan.clearance),
+                    "time": float(plan.stats.get("time", 0.0)),
+                    "plan": len(self.plans),
+                },
+            )
+        )
+        self.stall.reset()
+        if wps.shape[0] <= 1:  # the goal is the next waypoint
+            self._wps, self.temp, self.active = None, None, self.goal.copy()
+            return True, None
+        self._wps = wps
+        self._take_waypoint(t, 0, by)
+        return True, None
+
+    def _take_waypoint(self, t: float, k: int, involved: tuple[str, ...]) -> None:
+        """Make waypoint ``k`` of the plan being followed the temporary target."""
+        assert self._wps is not None
+        self._k = k
+        wp = self._wps[k].copy()
+        plan = self.plans[-1]
+        robot = self.chooser.robot
+        tt = TemporaryTarget(
+            t=t,
+            target=wp,
+            robot=robot if isinstance(robot, int) else 0,
+            obstacle=plan.passes[0] if plan.passes else "",
+            source_point=wp.copy(),
+            involved=involved,
+            rule="planned",
+            n_candidates=int(self._wps.shape[0]),
+            n_feasible=int(self._wps.shape[0]),
+            detail={"plan": len(self.plans), "waypoint": k, "length": float(plan.length)},
+        )
+        self.targets.append(tt)
+        self.temp = tt
+        self.active = wp
+        self.stall.reset()
 
 
 def _who(robot: RobotId) -> str:
