@@ -624,10 +624,11 @@ class MoverController:
         """Shortest collision-free path to the target (:func:`planning.plan_robot_escape`).
 
         Free space: the object (the boundary monitor's limit) minus the discs of radius
-        rho_c (the safety filter's clearance when it is larger) around the environment obstacles, the failed and the waiting robots, inside
-        the balance cone of Sec. 3.5 when the other supports do not hold c_o alone. Long
-        legs are split at rho_o: the repulsion of Eq. 3.9 scales with rho_att^n, so a
-        near waypoint keeps the field's saddle points away.
+        rho_c (the safety filter's clearance when it is larger) around the environment
+        obstacles, the failed and the waiting robots, inside the balance cone of Sec. 3.5
+        when the other supports do not hold c_o alone. Long legs are split at rho_o: the
+        repulsion of Eq. 3.9 scales with rho_att^n, so a near waypoint keeps the field's
+        saddle points away.
         """
         from .planning import PlannerParams, plan_robot_escape  # scipy.sparse: lazily
 

@@ -829,7 +829,8 @@ class RigidBodyController:
 
         The configuration-space obstacles of the rigidly translating MRS: a disc of
         radius rho_c (the safety filter's clearance when it is larger) at ``o - (q_i - c)``
-        for every robot i and obstacle o (exact for translation). Long legs are split at rho_o (see ``MoverController.plan``).
+        for every robot i and obstacle o (exact for translation). Long legs are split at
+        rho_o (see ``MoverController.plan``).
         """
         from .planning import PlannerParams, plan_transport_escape  # scipy.sparse: lazily
 
