@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 
 from .exceptions import CampaignError, InvalidInputError, MrsConvexError
 from .fileio import write_atomic
+from .params import ESCAPE_MODES
 from .util import jsonable
 
 __all__ = [
@@ -439,6 +440,10 @@ class MissionTask:
         ``"none"`` or ``"mujoco"``: with ``"mujoco"`` the runner is called with
         ``physics="mujoco"`` and replays the mission in MuJoCo right after it runs
         (:func:`physics_metrics`).
+    escape
+        ``"thesis"`` or ``"planned"``: written into the mission's ``[motion] escape``
+        before it runs (``MotionParams.escape``); ``None`` keeps the spec's (the package
+        default, ``"planned"``).
     """
 
     seed: int
@@ -448,6 +453,7 @@ class MissionTask:
     runner: MissionRunner
     log_level: int | None = logging.ERROR
     physics: str = "none"
+    escape: str | None = None
 
 
 #: Metric fields a runner may return, with the value used when it does not.
@@ -544,6 +550,8 @@ def _evaluate(task: MissionTask) -> dict[str, Any]:
     error: dict[str, Any] | None = None
     try:
         spec = task.generator(task.seed, task.index)
+        if task.escape is not None and isinstance(spec.get("scenario"), dict):
+            spec["scenario"].setdefault("motion", {})["escape"] = task.escape
         record.update(_spec_summary(spec))
         if task.physics == "none":
             out = task.runner(spec, task.safety == "on")
@@ -1039,6 +1047,7 @@ def _pending_tasks(
     runner: MissionRunner,
     log_level: int | None,
     physics: str = "none",
+    escape: str | None = None,
 ) -> Iterator[MissionTask]:
     """The ``(index, safety)`` pairs still to run, generated one at a time.
 
@@ -1055,7 +1064,7 @@ def _pending_tasks(
             pos[s] = p
             if p < d.size and d[p] == i:
                 continue
-            yield MissionTask(seed, i, s, generator, runner, log_level, physics)
+            yield MissionTask(seed, i, s, generator, runner, log_level, physics, escape)
 
 
 def _take(tasks: Iterator[MissionTask], k: int) -> list[MissionTask]:
@@ -1320,6 +1329,7 @@ def run_campaign(
     quiet: bool = True,
     max_in_flight: int | None = None,
     physics: str = "none",
+    escape: str | None = None,
 ) -> CampaignResult:
     """Run a Monte Carlo fault campaign (ch. 5's mission, randomised) and aggregate it.
 
@@ -1378,6 +1388,10 @@ def run_campaign(
         ``runner`` must then accept a ``physics`` keyword and return those metrics. On
         resume, a record without a physics entry (from a campaign run without the check)
         is rerun with it, and its new line replaces the old one.
+    escape
+        ``"thesis"`` or ``"planned"`` (``MotionParams.escape``) for every mission;
+        ``None`` (default) keeps the missions' own (the package default ``"planned"``).
+        Resume does not tell settings apart: use one ``out_dir`` per escape mode.
 
     Returns
     -------
@@ -1406,6 +1420,8 @@ def run_campaign(
     workers = _check_int("workers", workers, 0)
     if max_in_flight is not None:
         max_in_flight = _check_int("max_in_flight", max_in_flight, 1)
+    if escape is not None and escape not in ESCAPE_MODES:
+        raise InvalidInputError(f"escape must be one of {list(ESCAPE_MODES)}, got {escape!r}")
     physics_info = _physics_setup(physics, runner)  # DependencyError before any mission
     if generator is None or runner is None:
         defaults = _default_generator_runner()
@@ -1446,6 +1462,7 @@ def run_campaign(
             runner,
             logging.ERROR if quiet else None,
             physics,
+            escape,
         )
         del ledger
         stream: Iterator[dict[str, Any]]
@@ -1478,6 +1495,7 @@ def run_campaign(
         "n_missions": n_missions,
         "seed": seed,
         "safety": list(settings),
+        "escape": escape,
         "backend": "dask" if scheduler is not None else f"process pool ({workers} workers)",
         "ran": ran,
         "skipped": skipped,

@@ -17,7 +17,7 @@ Subcommands
     Optimal formation (thesis Eq. 2.12, or Eq. 3.2 with ``--faulty``).
 ``bench [formation|safety|plan|all|campaign-memory]``
     Backend comparison (see :mod:`mrs_convex.bench`); the kind defaults to ``all``.
-``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off] [--force]``
+``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off] [--escape MODE] [--force]``
     Run a scenario file (mission or one stage): log, figures, GIF, summary. DIR holds
     one run (``DIR/manifest.json`` lists what was written; the next run removes it).
 ``physics LOG.json --out DIR [--mass KG] [--h M] [--mu MU] [--each-stage]``
@@ -25,6 +25,7 @@ Subcommands
 ``campaign --missions N --out DIR [--workers K | --scheduler ADDRESS] [--physics mujoco]``
     Monte Carlo fault campaign, streamed to ``DIR/results.jsonl`` (resumable); with
     ``--physics mujoco`` every mission is also replayed in MuJoCo (slips, tilts, falls).
+    ``--escape thesis|planned`` (both commands) sets ``MotionParams.escape``.
 """
 
 from __future__ import annotations
@@ -383,6 +384,13 @@ def _add_campaign(sub: Any) -> None:
         "--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://host:port"
     )
     p.add_argument("--safety", choices=["on", "off", "both"], default="both")
+    p.add_argument(
+        "--escape",
+        choices=["thesis", "planned"],
+        default=None,
+        help="escape at a trap for every mission (default: planned, the package default); "
+        "use one DIR per setting",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="campaign directory")
     p.add_argument("--fresh", action="store_true", help="discard DIR/results.jsonl, no resume")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -441,6 +449,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             quiet=args.verbose == 0,
             max_in_flight=args.max_in_flight,
             physics=args.physics,
+            escape=args.escape,
         )
     except KeyboardInterrupt:
         sys.stderr.write(
@@ -481,6 +490,14 @@ def _add_simulate(sub: Any) -> None:
         default=None,
         help="QP safety layer (default: the scenario's 'safety', itself on by default); "
         "off runs the thesis's IAPF exactly",
+    )
+    p.add_argument(
+        "--escape",
+        choices=["thesis", "planned"],
+        default=None,
+        help="escape at a trap (default: the scenario's [motion] escape, itself planned): "
+        "thesis = the local rule of Sec. 3.4 / 4.2 alone; planned = that rule, and the "
+        "complete planner when it fails, a trap repeats or the budget is spent",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -655,6 +672,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .scenario import load_scenario, run_scenario
 
     scenario = load_scenario(args.scenario)  # ScenarioError -> exit 2, nothing written
+    if args.escape is not None:
+        import dataclasses
+
+        scenario = dataclasses.replace(scenario, motion=scenario.motion.replace(escape=args.escape))
     if args.animate and (args.fps <= 0 or args.frames < 2):
         raise CliError(f"--fps must be > 0 and --frames >= 2, got {args.fps} and {args.frames}")
     if args.animate and scenario.kind == "formation":
