@@ -421,12 +421,13 @@ def test_readme_planned_escape_example_runs(capsys):
     from pathlib import Path
 
     text = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
-    section = text.split('\n## Planned escapes (upcoming `escape = "planned"`)\n', 1)[1]
+    section = text.split('\n## Planned escapes (`escape = "planned"`)\n', 1)[1]
     code = re.search(r"```python\n(.*?)```", section.split("\n## ", 1)[0], re.S).group(1)
     exec(compile(code, "README.md#planned-escapes", "exec"), {})
     out = capsys.readouterr().out
     assert "path 2.416 ('C',)" in out
     assert "no path: robot 3's target is enclosed by B, C, E" in out
+    assert "thesis False no_escape" in out and "planned True None" in out
 
 
 def test_start_and_goal_inside_the_clearance_band():
