@@ -26,6 +26,11 @@
    :class:`MoverController`, a :class:`~mrs_convex.sim.MoverState`, the clearance,
    boundary and balance monitors and the ``"progress"`` stall rule).
 
+With ``motion.escape = "planned"`` (beyond the thesis) a robot whose target the planner
+proves unreachable behind a wall that holds a survivor still waiting to move is deferred
+too (the waiting robot's move may open the way), and a trapped robot escapes by the
+planner's waypoints (:mod:`mrs_convex.sim.escape`).
+
 When ``safety`` is given and enabled, every IAPF command goes through
 ``safety.SafetyFilter.filter_mover`` (with the other supports, so the balance cone is
 enforced); without it the thesis's IAPF runs exactly. The filter's status is logged per
@@ -974,6 +979,26 @@ def reconfigure(
             continue
         obs = np.vstack([env_pos, others])
         obs_labels = [o.label for o in env] + other_labels
+        if motion.escape == "planned":
+            why = _walled_in_by_waiting(
+                robot,
+                q[i],
+                tgt[robot],
+                polygon,
+                obs,
+                obs_labels,
+                others,
+                c_o,
+                rq,
+                iapf,
+                safety_filter,
+            )
+            if why is not None:
+                reason, by = why
+                events.append(Event("deferred", robot, t, by=by, detail={"reason": reason}))
+                logger.info("robot %d deferred: %s", robot, reason)
+                rq.defer(robot, reason)
+                continue
         move = _move_robot(
             robot,
             i,
@@ -1044,6 +1069,48 @@ def reconfigure(
             "safety": None if safety is None else safety.as_dict(),
         },
     )
+
+
+def _walled_in_by_waiting(
+    robot: int,
+    q: FloatArray,
+    target: FloatArray,
+    polygon: ConvexPolygon,
+    obs: FloatArray,
+    labels: list[str],
+    supports: FloatArray,
+    c_o: FloatArray,
+    rq: RepositionQueue,
+    iapf: IAPFParams,
+    safety_filter: Any,
+) -> tuple[str, tuple[str, ...]] | None:
+    """Why ``robot`` should wait: robots still to move wall it off from its target.
+
+    Beyond the thesis (``motion.escape = "planned"``). The robot moves inside one
+    connected component of its free space (:func:`planning.plan_robot_escape`: the object
+    minus the collision discs of everything standing still); if the planner proves that
+    its target lies in another one and the wall holds a survivor that is still waiting
+    to move, the robot is deferred (Sec. 3.6's queue) instead of failing "no path"
+    after a trap: that survivor's move may open the way. Returns ``(reason, by)`` or
+    ``None``.
+    """
+    from .planning import plan_robot_escape  # scipy.sparse: lazily
+
+    keep = getattr(safety_filter, "rho", None)
+    rho = iapf.rho_c if keep is None else max(float(keep), iapf.rho_c)
+    try:
+        plan = plan_robot_escape(
+            q, target, polygon, obs, labels, rho_c=rho, supports=supports, centroid=c_o
+        )
+    except InvalidInputError:  # a start inside a clearance band the planner refuses
+        return None
+    if plan.status != "no_path":
+        return None
+    waiting = {f"robot {k}" for k in rq.pending if k != robot}
+    by = tuple(b for b in plan.blocking if b in waiting)
+    if not by:
+        return None
+    return f"{plan.explain(f'robot {robot}')}; {', '.join(by)} still to move", by
 
 
 def _small(info: dict[str, Any]) -> dict[str, Any]:

@@ -173,3 +173,25 @@ def test_campaign_escape_reaches_every_mission(tmp_path) -> None:
     assert res.summary["settings"]["on"]["success"] == 1
     with pytest.raises(InvalidInputError, match="escape"):
         run_campaign(1, 0, tmp_path / "x", workers=0, escape="global")
+
+
+# -- reconfiguration: a robot walled in by a survivor still to move waits for it ----------
+def test_walled_in_robot_is_deferred_until_the_waiting_robot_moves() -> None:
+    t = np.array([0.5, 0.5])
+    ang = np.linspace(0, 2 * np.pi, 7)[:-1] + 0.3
+    ring = t + 0.5 * np.c_[np.cos(ang), np.sin(ang)]
+    obs = [Obstacle(f"R{k}", ring[k]) for k in range(5)]  # robot 7 closes the ring
+    robots = np.vstack([ROBOTS, ring[5]])
+    spots = [*TARGETS, (ring[5] + 0.9 * (ring[5] - t)).tolist()]
+    th = reconfigure(POLY, robots, [1], obs, targets=spots, motion=MotionParams(escape="thesis"))
+    assert th.failure_record.kind == "trapped" and th.failure_record.robot == 3
+    res = reconfigure(POLY, robots, [1], obs, targets=spots, motion=MotionParams())
+    assert res.success, res.failure
+    (d,) = [e for e in res.events_of("deferred", 3)]
+    assert d.by == ("robot 7",)
+    assert d.detail["reason"] == (
+        "no path: robot 3's target is enclosed by R0, R1, R2, R3, R4, robot 7; "
+        "robot 7 still to move"
+    )
+    assert res.executed_order.index(7) < res.executed_order.index(3)
+    np.testing.assert_allclose(res.final_positions[2], t, atol=MotionParams().goal_tol)
