@@ -69,7 +69,7 @@ from .exceptions import InfeasibleError, InvalidInputError, SolverError
 from .geometry import ConvexPolygon, Obstacle, as_points, hull_margin
 from .iapf import choose_temporary_target, involved_obstacles, robot_forces
 from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
-from .sim.escape import EscapeChoice, EscapePolicy
+from .sim.escape import EscapeChoice, EscapePolicy, planned_leg
 from .sim.loop import Command, MoverState, State, simulate
 from .sim.monitors import Balance, Boundary, Clearance
 from .sim.trajectory import TemporaryTarget, Trajectory, Violation
@@ -625,7 +625,7 @@ class MoverController:
         """Two traps within the repulsive range rho_o sharing an obstacle are one trap."""
         return self.iapf.rho_o
 
-    def plan(self, state: State, real_goal: FloatArray) -> Any:
+    def plan(self, state: State, real_goal: FloatArray, refine: int = 0) -> Any:
         """Shortest collision-free path to the target (:func:`planning.plan_robot_escape`).
 
         Free space: the object (the boundary monitor's limit) minus the discs of radius
@@ -644,7 +644,9 @@ class MoverController:
             self.obs,
             self.labels,
             rho_c=self.keep,
-            params=PlannerParams(max_step=self.iapf.rho_o),
+            params=PlannerParams(
+                max_step=planned_leg(self.iapf.rho_o, self.motion.temp_tol, refine)
+            ),
             supports=self.supports,
             centroid=self.c_o,
         )

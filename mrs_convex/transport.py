@@ -40,7 +40,7 @@ from .exceptions import InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin, obstacle_array
 from .iapf import candidate_targets, transport_forces
 from .params import IAPFParams, MotionParams, SafetyParams
-from .sim.escape import EscapeChoice, EscapePolicy
+from .sim.escape import EscapeChoice, EscapePolicy, planned_leg
 from .sim.loop import Command, RigidBodyState, State, simulate
 from .sim.monitors import Clearance
 from .sim.trajectory import RunStatus, TemporaryTarget, Trajectory, Violation
@@ -824,7 +824,7 @@ class RigidBodyController:
         """Two traps of the centroid within rho_o sharing an obstacle are one trap."""
         return self.iapf.rho_o
 
-    def plan(self, state: State, real_goal: FloatArray) -> Any:
+    def plan(self, state: State, real_goal: FloatArray, refine: int = 0) -> Any:
         """Shortest path of the centroid (:func:`planning.plan_transport_escape`).
 
         The configuration-space obstacles of the rigidly translating MRS: a disc of
@@ -842,7 +842,9 @@ class RigidBodyController:
             self.labels,
             rho_c=self.keep,
             robot_ids=self.robot_ids,
-            params=PlannerParams(max_step=self.iapf.rho_o),
+            params=PlannerParams(
+                max_step=planned_leg(self.iapf.rho_o, self.motion.temp_tol, refine)
+            ),
         )
 
     # -- Sec. 4.2 (sim.escape.TargetChooser) ------------------------------------------------

@@ -195,3 +195,29 @@ def test_walled_in_robot_is_deferred_until_the_waiting_robot_moves() -> None:
     )
     assert res.executed_order.index(7) < res.executed_order.index(3)
     np.testing.assert_allclose(res.final_positions[2], t, atol=MotionParams().goal_tol)
+
+
+def test_planned_leg_halves_and_stops_at_twice_temp_tol() -> None:
+    from mrs_convex.sim.escape import planned_leg
+
+    assert planned_leg(0.8, 0.05) == 0.8
+    assert planned_leg(0.8, 0.05, 1) == 0.4 and planned_leg(0.8, 0.05, 2) == 0.2
+    assert planned_leg(0.8, 0.05, 5) == pytest.approx(0.1)
+
+
+def test_spent_budget_on_a_free_straight_way_follows_the_split_legs() -> None:
+    # the straight way to the goal is free, yet the field traps the MRS (two overlapping
+    # repulsive ranges on one robot); with no thesis target allowed the planner's legs,
+    # no longer than rho_o, get it through
+    poly = ConvexPolygon([[-1, -1], [3, -1], [3, 1], [-1, 1]])
+    robots = np.array([[-0.5, 0.6], [-0.5, -0.6], [2.0, 0.0]])
+    obs = [Obstacle("D", [5.0, 0.45]), Obstacle("E", [5.0, -0.45])]
+    goal = poly.centroid + np.array([8.0, 0.0])
+    th = transport(poly, robots, goal, obs, motion=MotionParams(max_escapes=0, escape="thesis"))
+    assert th.failure_record.kind == "trapped"
+    res = transport(poly, robots, goal, obs, motion=MotionParams(max_escapes=0))
+    assert res.success, res.failure
+    (plan,) = res.events_of("plan")
+    assert plan.detail["why"] == "escape budget spent"
+    legs = np.diff(np.vstack([plan.detail["waypoints"]]), axis=0)
+    assert np.all(np.linalg.norm(legs, axis=1) <= 0.8 + 1e-9)

@@ -177,7 +177,9 @@ def test_opposite_repulsions_trap_is_escaped_by_a_temporary_target():
 
 def test_overlap_of_two_fields_on_one_robot_traps_then_escapes():
     poly, robots, goal, obs, ids = overlap_scene()
-    raw = transport(poly, robots, goal, obs, robot_ids=ids, motion=MotionParams(max_escapes=0))
+    raw = transport(
+        poly, robots, goal, obs, robot_ids=ids, motion=MotionParams(max_escapes=0, escape="thesis")
+    )
     assert raw.status == "failed" and "max_escapes = 0" in raw.failure
     assert raw.final_centroid[0] < 3.0  # robot 4 (at x + 2) is stopped before D and E
     res = transport(poly, robots, goal, obs, robot_ids=ids)

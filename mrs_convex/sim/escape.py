@@ -29,7 +29,8 @@ planner (:meth:`TargetChooser.plan`, :mod:`mrs_convex.planning`) when
   of an earlier trap of this run and shares an involved obstacle with it (the memory of
   traps, :attr:`EscapePolicy.traps`) -- the signature of a cycle;
 * the budget ``motion.max_escapes`` of thesis temporary targets is spent;
-* the point is trapped again while it follows a plan (the plan is recomputed from here).
+* the point is trapped again while it follows a plan (the plan is recomputed from here,
+  its legs halved each time: the repulsion of Eq. 3.9 scales with rho_att^n).
 
 A plan's waypoints (start excluded, goal last) become successive temporary targets
 (``rule = "planned"``, one :class:`TemporaryTarget` each): reaching one (the same
@@ -38,7 +39,10 @@ the last temporary one restores the real goal (``escaped``). Each plan raises a 
 event (waypoints, length, the obstacles it passes). A plan that proves no path exists
 ends the run with a failure of kind ``"no_path"`` naming the enclosing obstacles
 (``Plan.explain``); a planner that can neither find nor refute a path, or more than
-``max(1, motion.max_escapes)`` plans, end it with ``"plan_failed"``. The targets are
+``max(1, motion.max_escapes)`` plans, end it with ``"plan_failed"``. A plan that is
+one straight leg to the goal while the point already heads for it cannot help (the trap
+is the field's, e.g. a target inside the edge field of Eq. 3.10): the thesis's rule and
+its failures decide then. The targets are
 positions: the controller's command law (and the safety filter on every command) moves
 the point toward them whatever its dynamics.
 
@@ -77,6 +81,7 @@ __all__ = [
     "ProgressStall",
     "StallRule",
     "TargetChooser",
+    "planned_leg",
 ]
 
 logger = logging.getLogger(__name__)
@@ -220,8 +225,12 @@ class PlanningChooser(TargetChooser, Protocol):
     #: Two traps closer than this (and sharing an obstacle) are the same trap, m.
     trap_radius: float
 
-    def plan(self, state: Any, real_goal: FloatArray) -> Any:
-        """A :class:`mrs_convex.planning.Plan` from the controlled point to ``real_goal``."""
+    def plan(self, state: Any, real_goal: FloatArray, refine: int = 0) -> Any:
+        """A :class:`mrs_convex.planning.Plan` from the controlled point to ``real_goal``.
+
+        ``refine`` counts the plans in a row that ended in a trap on the plan: the legs
+        are then ``2**refine`` times shorter (no shorter than ``2 motion.temp_tol``).
+        """
         ...
 
 
@@ -271,6 +280,7 @@ class EscapePolicy:
         self.plans: list[Any] = []
         self._wps: FloatArray | None = None  # the plan being followed
         self._k = 0  # index of its current waypoint
+        self._refine = 0  # consecutive plans after a trap on a plan
 
     @property
     def escapes(self) -> int:
@@ -425,7 +435,11 @@ class EscapePolicy:
                 f"(at most max(1, motion.max_escapes) = {budget}; last: {why})"
             )
             return False, Failure("plan_failed", t, robot, by, msg)
-        plan = chooser.plan(state, self.goal)
+        # Trapped again on a plan: the next plan's legs are halved (down to 2 temp_tol). The
+        # repulsion of Eq. 3.9 carries a factor rho_att^n, so a nearer waypoint leaves
+        # mostly the goal-directed terms of the field (and a command the filter accepts).
+        self._refine = self._refine + 1 if why == "trapped on the plan" else 0
+        plan = chooser.plan(state, self.goal, refine=self._refine)
         self.plans.append(plan)
         logger.info("%s: %s (%s)", subject, plan.explain(subject), why)
         if plan.status == "no_path":
@@ -434,7 +448,7 @@ class EscapePolicy:
         if plan.status != "path":
             return False, Failure("plan_failed", t, robot, by, f"{subject}: {plan.explain()}")
         wps = np.asarray(plan.waypoints, dtype=float).reshape(-1, 2)
-        if not plan.passes and self.temp is None and self._wps is None:
+        if wps.shape[0] <= 1 and self.temp is None and self._wps is None:
             return None  # the straight way to the goal is free, and the point heads for it
         events.append(
             Event(
@@ -484,6 +498,16 @@ class EscapePolicy:
         self.temp = tt
         self.active = wp
         self.stall.reset()
+
+
+def planned_leg(rho_o: float, temp_tol: float, refine: int = 0) -> float:
+    """Longest leg of a planned escape (``PlannerParams.max_step``), m.
+
+    rho_o (a leg no longer than the repulsive range), halved ``refine`` times (the plans
+    in a row that ended in a trap on the plan), never below ``2 temp_tol`` (a shorter
+    waypoint would count as reached at once).
+    """
+    return max(float(rho_o) / 2.0 ** max(0, int(refine)), 2.0 * float(temp_tol))
 
 
 def _who(robot: RobotId) -> str:
