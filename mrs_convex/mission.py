@@ -38,7 +38,14 @@ from numpy.typing import ArrayLike, NDArray
 from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin
-from .params import FormationParams, IAPFParams, MotionParams, SafetyParams, check_step_budget
+from .params import (
+    DynamicsParams,
+    FormationParams,
+    IAPFParams,
+    MotionParams,
+    SafetyParams,
+    check_step_budget,
+)
 from .util import check_obstacles, check_type, finite_or_none, obstacle_dict
 
 __all__ = [
@@ -437,6 +444,7 @@ def run_mission(
     goal_tol: float | None = None,
     max_time: float | None = None,
     progress: Callable[[str], None] | None = None,
+    dynamics: DynamicsParams | None = None,
 ) -> MissionResult:
     """Run the whole mission of chapter 5: formation, transport legs, faults, reconfiguration.
 
@@ -477,6 +485,11 @@ def run_mission(
     formation_kwargs
         Extra keyword arguments of ``solve_formation`` (``method``, ``backend``,
         ``starts``, ``seed``).
+    dynamics
+        The motion model of every repositioning and transport leg: ``None`` or disabled
+        for the thesis's kinematic model (instant velocity), enabled
+        :class:`~mrs_convex.params.DynamicsParams` for velocity state, rest to rest, and
+        the friction / ZMP / drive limits (:mod:`mrs_convex.sim.dynamics`).
     goal_tol
         Success tolerance on the final centroid, m; default ``2 * motion.goal_tol``.
     max_time
@@ -512,6 +525,7 @@ def run_mission(
     check_type(reposition, IAPFParams, "reposition")
     check_type(transport_params, IAPFParams, "transport_params")
     check_type(safety, SafetyParams, "safety")
+    check_type(dynamics, DynamicsParams, "dynamics")
     if progress is not None and not callable(progress):
         raise InvalidInputError(f"progress must be a callable or None, got {progress!r}")
     if formation_kwargs is not None and not isinstance(formation_kwargs, Mapping):
@@ -591,6 +605,7 @@ def run_mission(
         "transport": transport_params.as_dict(),
         "motion": motion.as_dict(),
         "safety": safety.as_dict(),
+        "dynamics": None if dynamics is None else dynamics.as_dict(),
         "goal_tol": tol,
         "max_time": max_time,
     }
@@ -609,8 +624,11 @@ def run_mission(
             motion=motion,
             safety=safety,
             formation_kwargs=fkw or None,
+            dynamics=dynamics,
         ),
-        transport=partial(transport, iapf=transport_params, motion=motion, safety=safety),
+        transport=partial(
+            transport, iapf=transport_params, motion=motion, safety=safety, dynamics=dynamics
+        ),
         robot_radius=formation.r,
         max_time=max_time,
     )

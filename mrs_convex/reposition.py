@@ -68,7 +68,7 @@ from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError, SolverError
 from .geometry import ConvexPolygon, Obstacle, as_points, hull_margin
 from .iapf import choose_temporary_target, involved_obstacles, robot_forces
-from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+from .params import DynamicsParams, FormationParams, IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy, planned_leg
 from .sim.loop import Command, MoverState, State, simulate
 from .sim.monitors import Balance, Boundary, Clearance
@@ -554,6 +554,8 @@ class MoverController:
         *,
         keep: float | None = None,
     ) -> None:
+        #: The mover slides under the object: drive limit only (no friction / ZMP).
+        self.carries_object = False
         self.robot = robot
         #: Centre distance the planned escape keeps (the safety filter's clearance, or rho_c).
         self.keep = iapf.rho_c if keep is None else max(float(keep), iapf.rho_c)
@@ -576,9 +578,9 @@ class MoverController:
         f = robot_forces(q, goal, self.polygon, self.obs, self.iapf, self.c_o)
         return Command(f.command, f.total, {"att": f.att, "rep_o": f.rep_o, "rep_e": f.rep_e})
 
-    def filter(self, safety: Any, state: State, nominal: FloatArray) -> Any:
+    def filter(self, safety: Any, state: State, nominal: FloatArray, **dynamic: Any) -> Any:
         q = state.positions[self.row]
-        return safety.filter_mover(q, nominal, self.polygon, self.obs, self.supports)
+        return safety.filter_mover(q, nominal, self.polygon, self.obs, self.supports, **dynamic)
 
     def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:
         q = state.positions[self.row]
@@ -726,6 +728,7 @@ def _move_robot(
     motion: MotionParams,
     safety_filter: Any,
     t_start: float,
+    dynamics: DynamicsParams | None = None,
 ) -> RobotMove:
     """Simulate one robot's IAPF repositioning (Sec. 3.3-3.6) on the kernel."""
     keep = getattr(safety_filter, "rho", None)  # the filter's barrier radius
@@ -747,6 +750,7 @@ def _move_robot(
         monitors=monitors,
         escape=EscapePolicy(ctrl, target, motion, stall="progress"),
         t0=t_start,
+        dynamics=dynamics,
     )
     return RobotMove.from_trajectory(traj, row, positions[row], target)
 
@@ -766,6 +770,7 @@ def reconfigure(
     formation_kwargs: Mapping[str, Any] | None = None,
     robot_ids: Sequence[int] | None = None,
     t0: float = 0.0,
+    dynamics: DynamicsParams | None = None,
 ) -> ReconfigurationResult:
     """Accommodate severe faults: new formation, reassignment, one-by-one repositioning.
 
@@ -808,6 +813,11 @@ def reconfigure(
         Thesis numbers of the rows of ``positions`` (default 1..n).
     t0
         Time of the faults, s: event times continue from it.
+    dynamics
+        ``None`` or disabled (default here, the thesis's stage): the kinematic model.
+        Enabled :class:`~mrs_convex.params.DynamicsParams`: each mover has velocity state,
+        starts and ends at rest and keeps its drive limit (and, with ``safety``, the
+        braking-aware keep-in, clearance and balance rows); :mod:`mrs_convex.sim.dynamics`.
 
     Returns
     -------
@@ -834,6 +844,7 @@ def reconfigure(
     check_type(formation, FormationParams, "formation")
     check_type(iapf, IAPFParams, "iapf")
     check_type(motion, MotionParams, "motion")
+    check_type(dynamics, DynamicsParams, "dynamics")
     check_type(safety, SafetyParams, "safety")
     t0 = check_time(t0, "t0")  # type: ignore[assignment]
     q0, ids, fl, survivors, env = _check_inputs(
@@ -1015,6 +1026,7 @@ def reconfigure(
             motion,
             safety_filter,
             t,
+            dynamics,
         )
         events.extend(move.trajectory.events)  # type: ignore[union-attr]
         moves[robot] = move
@@ -1069,6 +1081,7 @@ def reconfigure(
             "iapf": iapf.as_dict(),
             "motion": motion.as_dict(),
             "safety": None if safety is None else safety.as_dict(),
+            "dynamics": None if dynamics is None else dynamics.as_dict(),
         },
     )
 

@@ -39,7 +39,7 @@ from .events import Event, Failure
 from .exceptions import InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin, obstacle_array
 from .iapf import candidate_targets, transport_forces
-from .params import IAPFParams, MotionParams, SafetyParams
+from .params import DynamicsParams, IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy, planned_leg
 from .sim.loop import Command, RigidBodyState, State, simulate
 from .sim.monitors import Clearance
@@ -599,6 +599,7 @@ def transport(
     robot_ids: Sequence[int] | None = None,
     t0: float = 0.0,
     t_stop: float | None = None,
+    dynamics: DynamicsParams | None = None,
 ) -> TransportResult:
     """Carry the object as one rigid body to ``goal`` (thesis ch. 4).
 
@@ -654,6 +655,14 @@ def transport(
         Mission time at the start of the leg, s.
     t_stop
         Mission time at which the leg pauses (a fault happens), s; ``None`` for none.
+        A dynamic leg brakes to rest from there before it pauses.
+    dynamics
+        ``None`` or disabled (default here, the thesis's stage): the kinematic model.
+        Enabled :class:`~mrs_convex.params.DynamicsParams`: the MRS has velocity state,
+        starts and ends the leg at rest, and every step keeps ``|a| <= eta mu g``, the
+        drive limit and the ZMP inside the support hull (:mod:`mrs_convex.sim.dynamics`;
+        through the filter's dynamic rows when ``safety`` is enabled). ``run_mission`` and
+        ``run_scenario`` default to dynamics on.
 
     Returns
     -------
@@ -683,6 +692,7 @@ def transport(
     check_type(iapf, IAPFParams, "iapf")
     check_type(motion, MotionParams, "motion")
     check_type(safety, SafetyParams, "safety")
+    check_type(dynamics, DynamicsParams, "dynamics")
     t0 = check_time(t0, "t0")  # type: ignore[assignment]
     t_stop = check_time(t_stop, "t_stop", minimum=t0, optional=True)
 
@@ -738,6 +748,7 @@ def transport(
         escape=EscapePolicy(ctrl, c_goal, motion, stall="displacement"),
         t0=float(t0),
         t_stop=t_stop,
+        dynamics=dynamics,
     )
     result = TransportResult.from_trajectory(
         traj,
@@ -750,6 +761,7 @@ def transport(
             "iapf": iapf.as_dict(),
             "motion": motion.as_dict(),
             "safety": None if safety is None else safety.as_dict(),
+            "dynamics": None if dynamics is None else dynamics.as_dict(),
         },
     )
     logger.info(
@@ -772,6 +784,7 @@ class RigidBodyController:
     """
 
     robot = "mrs"
+    carries_object = True
 
     def __init__(
         self,
@@ -798,7 +811,11 @@ class RigidBodyController:
         f = transport_forces(state.centroid, goal, state.positions, self.xy, self.iapf)
         return Command(f.command, f.total, {"att": f.att, "rep": f.rep})
 
-    def filter(self, safety: Any, state: State, nominal: FloatArray) -> Any:
+    def filter(self, safety: Any, state: State, nominal: FloatArray, **dynamic: Any) -> Any:
+        if dynamic:  # velocity state: no slip, ZMP (needs c_o), drive, braking rows
+            return safety.filter_transport(
+                state.positions, nominal, self.xy, centroid=state.centroid, **dynamic
+            )
         return safety.filter_transport(state.positions, nominal, self.xy)
 
     def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:

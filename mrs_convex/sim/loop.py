@@ -14,6 +14,16 @@ One step, at ``t = t0 + k dt``::
     u        = filter(cmd.nominal)                 # the safety QP, when configured
     record the row; stop, or source.advance(u, dt)
 
+**Kinematic or dynamic.** Without ``dynamics`` (the thesis's kinematic model) the
+command is applied at once, whatever the previous one was. With enabled
+``DynamicsParams`` (:mod:`mrs_convex.sim.dynamics`) the robots have velocity state
+``v`` (the last applied command; a run starts at rest): the desired velocity is capped by
+the braking envelope, the filter gets ``v_prev=v, dynamics=...`` (or, with the filter
+off, :meth:`MotionModel.limit` scales the acceleration into the friction / drive / ZMP
+limits), "reached" also needs ``|v| <= a_b dt`` (rest), and every step records the
+acceleration, friction use, ZMP margin and drive use (``Trajectory.dynamics``) and the
+motion monitors (``friction_reserve``, ``zmp_margin``, ``drive_reserve``).
+
 The controller returns a *desired velocity*; the loop applies the filter's answer and
 hands it to the state source, which integrates it. :class:`MoverState` and
 :class:`RigidBodyState` integrate with explicit Euler; a later source (velocity state,
@@ -39,9 +49,10 @@ from numpy.typing import NDArray
 
 from ..events import Event, Failure, RobotId
 from ..iapf import reaching_target_condition
-from ..params import MotionParams, check_step_budget
+from ..params import DynamicsParams, MotionParams, check_step_budget
+from .dynamics import MotionModel
 from .escape import EscapePolicy
-from .monitors import Monitor
+from .monitors import DriveReserve, FrictionReserve, Monitor, MotionMonitor, ZmpMargin
 from .trajectory import Trajectory
 
 __all__ = [
@@ -155,6 +166,8 @@ class Controller(Protocol):
 
     robot: RobotId
     robot_ids: tuple[int, ...]
+    #: The command moves the object (transport: friction and ZMP limits apply).
+    carries_object: bool
 
     def point(self, state: State) -> FloatArray:
         """The controlled point whose goal is ``goal`` (2,), m."""
@@ -164,8 +177,12 @@ class Controller(Protocol):
         """Forces and the desired velocity toward ``goal``."""
         ...
 
-    def filter(self, safety: Any, state: State, nominal: FloatArray) -> Any:
-        """Pass ``nominal`` through the safety filter; return its ``SafetyResult``."""
+    def filter(self, safety: Any, state: State, nominal: FloatArray, **dynamic: Any) -> Any:
+        """Pass ``nominal`` through the safety filter; return its ``SafetyResult``.
+
+        In a dynamic run ``dynamic`` holds ``v_prev`` (the velocity state) and
+        ``dynamics`` (the ``DynamicsParams``), to be passed on to the filter method.
+        """
         ...
 
     def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:
@@ -206,6 +223,7 @@ class _Recorder:
         self.correction: list[float] = []
         self.qp_time: list[float] = []
         self.status: list[str] = []
+        self.dyn: list[tuple[float, float, float, float]] = []
 
 
 def simulate(
@@ -220,6 +238,7 @@ def simulate(
     t0: float = 0.0,
     t_stop: float | None = None,
     profile: dict[str, float] | None = None,
+    dynamics: DynamicsParams | None = None,
 ) -> Trajectory:
     """Run ``controller`` on ``source`` until the goal, ``t_stop``, a failure or the limit.
 
@@ -249,6 +268,11 @@ def simulate(
         When given, wall time (s) is added to it per phase of the step: ``state``,
         ``monitors``, ``forces``, ``escape``, ``filter``, ``recording`` (per-step appends
         and the final arrays) and ``integrate`` (``mrs-convex bench sim`` reads it).
+    dynamics
+        ``None`` or disabled: the kinematic model (Sec. 3.3 / 4.1, any velocity at once).
+        Enabled :class:`~mrs_convex.params.DynamicsParams`: velocity state and limits
+        (:mod:`mrs_convex.sim.dynamics`); ``controller.carries_object`` says whether the
+        friction and ZMP limits apply.
 
     Returns
     -------
@@ -266,6 +290,18 @@ def simulate(
     zero: FloatArray | None = None
     prof = profile
     clock = time.perf_counter
+    model: MotionModel | None = None
+    motion_monitors: tuple[MotionMonitor, ...] = ()
+    if dynamics is not None and dynamics.enabled:
+        carries = bool(getattr(controller, "carries_object", False))
+        model = MotionModel(dynamics, dt, carries=carries)
+        mm: list[MotionMonitor] = [DriveReserve(robot)]
+        if carries:
+            mm = [FrictionReserve(robot, dynamics.eta), ZmpMargin(robot), *mm]
+        motion_monitors = tuple(mm)
+        for m in motion_monitors:
+            rec.values[m.name] = []
+    velocity: FloatArray | None = None  # the velocity state (dynamic runs), m/s
     if prof is not None:
         for key in PHASES:
             prof.setdefault(key, 0.0)
@@ -280,8 +316,9 @@ def simulate(
         values = [m.measure(state.positions, state.centroid) for m in monitors]
         if prof is not None:
             tp = _lap(prof, "monitors", tp)
-        # -- reaching final / temporary target (Sec. 3.6) ---------------------------------
-        if reaching_target_condition(point, real_goal, motion.goal_tol):
+        # -- reaching final / temporary target (Sec. 3.6); at rest when dynamic -----------
+        arrived = reaching_target_condition(point, real_goal, motion.goal_tol)
+        if arrived and (model is None or velocity is None or _speed(velocity) <= model.rest_speed):
             status = "reached"
         elif escape is not None:
             escape.check_escaped(t, state, events)
@@ -294,14 +331,30 @@ def simulate(
         # -- invariants: a fatal monitor below its limit ends the run ------------------------
         if status is None:
             failure = _fatal(monitors, values, state, t)
+        # A dynamic run pauses at t_stop only at rest: until then it brakes (desired
+        # velocity zero, through the filter or the limiter) and skips the stall tests.
+        pausing = t_stop is not None and t >= t_stop - 1e-12
+        braking = (
+            pausing
+            and model is not None
+            and velocity is not None
+            and _speed(velocity) > model.rest_speed
+        )
         # -- local minimum (Sec. 3.6, 3.4 / 4.2) ----------------------------------------------
-        if status is None and failure is None and escape is not None:
+        # (A dynamic run at its goal but not yet at rest is settling, not trapped.)
+        if (
+            status is None
+            and failure is None
+            and escape is not None
+            and not braking
+            and not arrived
+        ):
             # A new temporary target acts from the next step: this row keeps the trapped
             # forces and their command (point b of Fig. 3.9 / 4.3; c is the next row).
             _, failure = escape.check_trapped(t, state, cmd.total, events)
         if prof is not None:
             tp = _lap(prof, "escape", tp)
-        if status is None and failure is None and t_stop is not None and t >= t_stop - 1e-12:
+        if status is None and failure is None and pausing and not braking:
             status = "stopped"
         if status is None and failure is None and k >= max_steps:
             msg = controller.failure_message("time_limit", state, _n(escape), None)
@@ -309,10 +362,22 @@ def simulate(
         ended = status is not None or failure is not None
         # -- the safety filter ------------------------------------------------------------
         nominal = cmd.nominal
+        if model is not None:
+            if velocity is None:
+                velocity = np.zeros_like(np.asarray(nominal, dtype=float))  # from rest
+            if braking:
+                nominal = np.zeros_like(velocity)
+            else:
+                nominal = model.envelope(nominal, float(np.linalg.norm(real_goal - point)))
         command = nominal
         s_changed, s_corr, s_time, s_status = False, 0.0, 0.0, "off"
+        if model is not None and safety is None and not ended:
+            command = model.limit(velocity, nominal, state.positions, state.centroid)
         if safety is not None and not ended:
-            res = controller.filter(safety, state, nominal)
+            dyn_kw: dict[str, Any] = {}
+            if model is not None:
+                dyn_kw = {"v_prev": velocity, "dynamics": dynamics}
+            res = controller.filter(safety, state, nominal, **dyn_kw)
             command = np.asarray(res.command, dtype=float)
             s_changed, s_corr, s_time, s_status = (
                 bool(res.changed),
@@ -344,6 +409,13 @@ def simulate(
             rec.forces.setdefault(name, []).append(value)
         for m, v in zip(monitors, values, strict=True):
             rec.values[m.name].append(v)
+        if model is not None:
+            # A failed run's last row integrates nothing: its sample holds the velocity.
+            applied = velocity if failure is not None else command
+            sample = model.measure(velocity, applied, state.positions, state.centroid)
+            rec.dyn.append(sample)
+            for mon in motion_monitors:
+                rec.values[mon.name].append(mon.from_sample(sample))
         rec.changed.append(s_changed)
         rec.correction.append(s_corr)
         rec.qp_time.append(s_time)
@@ -362,12 +434,15 @@ def simulate(
         if status is not None:
             break
         source.advance(command, dt)
+        if model is not None:
+            velocity = np.asarray(command, dtype=float)
         if prof is not None:
             tp = _lap(prof, "integrate", tp)
         k += 1
     if prof is not None:
         tp = clock()
-    traj = _trajectory(controller, rec, monitors, events, escape, status, failure, safety)
+    all_monitors = (*monitors, *motion_monitors)
+    traj = _trajectory(controller, rec, all_monitors, events, escape, status, failure, safety)
     if prof is not None:
         _lap(prof, "recording", tp)
     return traj
@@ -384,6 +459,10 @@ def _lap(prof: dict[str, float], key: str, since: float) -> float:
     now = time.perf_counter()
     prof[key] += now - since
     return now
+
+
+def _speed(v: FloatArray) -> float:
+    return float(np.sqrt(np.dot(v.ravel(), v.ravel())))
 
 
 def _n(escape: EscapePolicy | None) -> int:
@@ -438,4 +517,18 @@ def _trajectory(
         failure=failure,
         filtered=safety is not None,
         monitors=tuple(monitors),
+        dynamics=_dynamics_arrays(rec.dyn),
     )
+
+
+def _dynamics_arrays(samples: list[tuple[float, float, float, float]]) -> dict[str, FloatArray]:
+    """The per-step motion log of a dynamic run (empty for a kinematic one)."""
+    if not samples:
+        return {}
+    a = np.asarray(samples, dtype=float)
+    return {
+        "accel": a[:, 0],
+        "friction_use": a[:, 1],
+        "zmp_margin": a[:, 2],
+        "drive_use": a[:, 3],
+    }

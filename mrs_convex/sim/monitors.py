@@ -15,7 +15,18 @@ monitor's kind. :meth:`Trajectory.violations` asks the same objects who was resp
   plus the moving robots), limit 0 (the object tips below): kind ``"tipped"``.
 
 Every measurement is one numpy expression over robots x obstacles (no Python loop over
-obstacles). Later monitors (acceleration, friction, ZMP) go in this file, one class each.
+obstacles).
+
+Motion monitors (dynamic runs, :mod:`mrs_convex.sim.dynamics`) read the step's applied
+acceleration instead of the state; the loop feeds them through :meth:`MotionMonitor.
+from_sample` and records them like the others (never fatal: the filter or the limiter
+already enforces them; a value below the limit is a violation record):
+
+* :class:`FrictionReserve` -- ``eta - |a| / (mu g)``, limit 0 (the object would slide
+  beyond the designed friction use eta);
+* :class:`ZmpMargin` -- depth of the zero-moment point ``c_o - (h/g) a`` in the support
+  hull, m, limit 0 (the object tips below);
+* :class:`DriveReserve` -- ``1 - |a| / a_drive``, limit 0 (beyond the drives).
 """
 
 from __future__ import annotations
@@ -28,9 +39,19 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..balance import support_margin
 from ..events import RobotId
+from ..exceptions import InvalidInputError
 from ..geometry import ConvexPolygon, as_points
 
-__all__ = ["Balance", "Boundary", "Clearance", "Monitor"]
+__all__ = [
+    "Balance",
+    "Boundary",
+    "Clearance",
+    "DriveReserve",
+    "FrictionReserve",
+    "Monitor",
+    "MotionMonitor",
+    "ZmpMargin",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -247,6 +268,69 @@ class Balance(Monitor):
             f"the object tipped{_at(t)} while {who} moved: its centroid lies {-depth:.4f} m "
             "outside the support polygon",
         )
+
+
+class MotionMonitor(Monitor):
+    """A monitor of the step's motion (acceleration), not of the state (never fatal).
+
+    ``from_sample((|a|, friction use, ZMP margin, drive use))`` is its value at a step;
+    :meth:`explain` names the controlled robot(s) and the limit.
+    """
+
+    kind = "dynamics"
+    index = 0
+    what = "motion"
+
+    def __init__(self, robot: RobotId, limit: float = 0.0) -> None:
+        super().__init__(limit, fatal=False, tol=1e-9)
+        self.robot = robot
+
+    def from_sample(self, sample: tuple[float, float, float, float]) -> float:
+        """The monitored value from :meth:`MotionModel.measure`'s tuple."""
+        raise NotImplementedError
+
+    def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
+        raise InvalidInputError(f"{self.name} measures a step's acceleration: use from_sample")
+
+    def explain(
+        self, positions: FloatArray, centroid: FloatArray, t: float | None = None
+    ) -> tuple[RobotId | None, tuple[str, ...], str]:
+        who = "the MRS" if self.robot == "mrs" else f"robot {self.robot}"
+        return self.robot, (), f"{who} exceeded the {self.what} limit{_at(t)}"
+
+
+class FrictionReserve(MotionMonitor):
+    """``eta - |a| / (mu g)``: the friction use left before the designed limit."""
+
+    name = "friction_reserve"
+    what = "friction (|a| <= eta mu g)"
+
+    def __init__(self, robot: RobotId, eta: float) -> None:
+        super().__init__(robot)
+        self.eta = float(eta)
+
+    def from_sample(self, sample: tuple[float, float, float, float]) -> float:
+        return self.eta - sample[1]
+
+
+class ZmpMargin(MotionMonitor):
+    """Depth of the zero-moment point in the support hull, m (transport)."""
+
+    name = "zmp_margin"
+    what = "tipping (ZMP inside the support hull)"
+
+    def from_sample(self, sample: tuple[float, float, float, float]) -> float:
+        return sample[2]
+
+
+class DriveReserve(MotionMonitor):
+    """``1 - |a| / a_drive``: the drive authority left."""
+
+    name = "drive_reserve"
+    what = "drive acceleration"
+
+    def from_sample(self, sample: tuple[float, float, float, float]) -> float:
+        return 1.0 - sample[3]
 
 
 def _at(t: float | None) -> str:

@@ -24,6 +24,8 @@ name                      shape            meaning
 ``safety_correction``     (T,)             ``|command - nominal|``, m/s
 ``safety_qp_time``        (T,)             QP time, s
 ``safety_status``         (T,) str         :data:`SAFETY_STATUSES`
+``dynamics[name]``        (T,)             dynamic runs: ``accel`` (m/s^2), ``friction_use``,
+                                           ``zmp_margin`` (m), ``drive_use``
 ========================  ===============  ==================================================
 
 ``margin(name) = values[name] - limits[name]`` (>= 0 is safe); :meth:`min_margin` and
@@ -258,6 +260,9 @@ class Trajectory:
     failure: Failure | None
     filtered: bool
     monitors: tuple[Any, ...] = field(default=(), repr=False)
+    #: Per-step motion log of a dynamic run (``accel`` m/s^2, ``friction_use``
+    #: |a|/(mu g), ``zmp_margin`` m, ``drive_use`` |a|/a_drive); empty when kinematic.
+    dynamics: dict[str, FloatArray] = field(default_factory=dict)
 
     # -- simple views --------------------------------------------------------------------
     @property
@@ -358,6 +363,7 @@ class Trajectory:
         }
         out.update({f"forces.{k}": v for k, v in self.forces.items()})
         out.update({f"values.{k}": v for k, v in self.values.items()})
+        out.update({f"dynamics.{k}": v for k, v in self.dynamics.items()})
         return out
 
     def summary(self) -> dict[str, Any]:
