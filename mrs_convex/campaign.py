@@ -93,6 +93,25 @@ SAFETY_SETTINGS: dict[str, tuple[str, ...]] = {
     "both": ("on", "off"),
 }
 
+#: Values of the ``dynamics`` argument and the label suffixes each one runs: a setting
+#: ``"on"`` / ``"off"`` is the safety layer with the dynamic motion model (the package's
+#: default), ``"on-kinematic"`` / ``"off-kinematic"`` the same with the thesis's
+#: kinematic model (instant velocity), on the same missions.
+DYNAMICS_SETTINGS: dict[str, tuple[str, ...]] = {
+    "on": ("",),
+    "off": ("-kinematic",),
+    "both": ("", "-kinematic"),
+}
+
+#: Every setting label, in table order.
+ALL_SETTINGS = ("on", "off", "on-kinematic", "off-kinematic")
+
+
+def _setting(label: str) -> tuple[bool, bool]:
+    """(safety on, dynamics on) of a setting label."""
+    return label.split("-")[0] == "on", not label.endswith("-kinematic")
+
+
 #: File names inside the campaign directory.
 RESULTS_FILE = "results.jsonl"
 SUMMARY_FILE = "summary.json"
@@ -468,6 +487,9 @@ _METRIC_DEFAULTS: dict[str, Any] = {
     "collision_steps": 0,
     "outside_steps": 0,
     "balance_loss_steps": 0,
+    "friction_steps": 0,
+    "zmp_steps": 0,
+    "drive_steps": 0,
     "formation_failures": 0,
     "steps": 0,
     "sim_time": None,
@@ -554,9 +576,12 @@ def _evaluate(task: MissionTask) -> dict[str, Any]:
             spec["scenario"].setdefault("motion", {})["escape"] = task.escape
         record.update(_spec_summary(spec))
         if task.physics == "none":
-            out = task.runner(spec, task.safety == "on")
+            safe, dyn = _setting(task.safety)
+            out = task.runner(spec, safe) if dyn else task.runner(spec, safe, dynamics=False)
         else:  # the runner replays the mission it ran (physics_metrics), in this worker
-            out = task.runner(spec, task.safety == "on", physics=task.physics)
+            safe, dyn = _setting(task.safety)
+            extra = {} if dyn else {"dynamics": False}
+            out = task.runner(spec, safe, physics=task.physics, **extra)
             if not isinstance(out.get("physics"), Mapping):
                 raise InvalidInputError(
                     f"mission runner was asked for physics={task.physics!r} but returned "
@@ -613,7 +638,12 @@ def mission_metrics(result: Any) -> dict[str, Any]:
     * ``outside_steps``: a robot's inward distance to the object boundary below 0;
     * ``balance_loss_steps``: the object's centroid outside the convex hull of the
       supporting robots (failed ones included while they still hold the object);
-    * ``safety_interventions``: steps at which the safety filter changed the command.
+    * ``safety_interventions``: steps at which the safety filter changed the command;
+    * ``friction_steps``, ``zmp_steps``, ``drive_steps``: steps whose acceleration
+      exceeds mu g (transport), puts the zero-moment point outside the support hull
+      (transport) or exceeds the drive limit (:func:`mrs_convex.sim.dynamics.limit_steps`,
+      the same rule for the kinematic and the dynamic motion model; limits of
+      ``result.params["dynamics"]``, or the defaults for a kinematic mission).
 
     The minima are margins, m: ``min_clearance`` is the smallest centre distance minus
     rho_c (< 0: a collision), ``min_boundary`` the smallest inward boundary distance,
@@ -631,8 +661,21 @@ def mission_metrics(result: Any) -> dict[str, Any]:
         The metric fields of a campaign record.
     """
     from .geometry import hull_margin
+    from .params import DynamicsParams, MotionParams
+    from .sim.dynamics import limit_steps
 
     steps = collisions = outside = balance = interventions = 0
+    raw_dyn = result.params.get("dynamics") if isinstance(result.params, Mapping) else None
+    dyn = DynamicsParams(**{**(raw_dyn or {}), "enabled": True})
+    dt = float((result.params.get("motion") or {}).get("dt", MotionParams().dt))
+    over = {"friction_steps": 0, "zmp_steps": 0, "drive_steps": 0}
+
+    def count(traj: Any, carries: bool) -> None:
+        if traj is None:
+            return
+        for key, value in limit_steps(traj, dyn, dt, carries=carries).items():
+            over[key] += value
+
     clear, bound, bal = [math.inf], [math.inf], [math.inf]
     rho = {
         "reconfiguration": float(result.params["reposition"]["rho_c"]),
@@ -650,6 +693,7 @@ def mission_metrics(result: Any) -> dict[str, Any]:
                 outside += int(np.sum(b < -MARGIN_TOL))
                 balance += int(np.sum(h < -MARGIN_TOL))
                 interventions += int(np.sum(np.asarray(move.safety_changed, dtype=bool)))
+                count(getattr(move, "trajectory", None), False)
                 for arr, acc in ((c, clear), (b, bound), (h, bal)):
                     if arr.size:
                         acc.append(float(np.min(arr)))
@@ -662,6 +706,7 @@ def mission_metrics(result: Any) -> dict[str, Any]:
             collisions += int(np.sum(c < -MARGIN_TOL))
             if res.safety_changed is not None:
                 interventions += int(np.sum(np.asarray(res.safety_changed, dtype=bool)))
+            count(getattr(res, "trajectory", None), True)
             # a rigid translation: boundary distances and the support hull's depth are
             # those of the first step at every step
             q0 = np.asarray(res.robots[0], dtype=float)
@@ -692,6 +737,7 @@ def mission_metrics(result: Any) -> dict[str, Any]:
         "steps": steps,
         "sim_time": float(result.t_end),
         "safety_interventions": interventions,
+        **over,
         "events": dict(sorted(events.items())),
     }
 
@@ -808,7 +854,7 @@ def physics_metrics(run: Any, engine: str = "mujoco") -> dict[str, Any]:
 
 
 def run_mission_spec(
-    spec: Mapping[str, Any], safety: bool, *, physics: str = "none"
+    spec: Mapping[str, Any], safety: bool, *, physics: str = "none", dynamics: bool = True
 ) -> dict[str, Any]:
     """The default campaign runner: run a :func:`generate_mission` spec, return metrics.
 
@@ -823,6 +869,8 @@ def run_mission_spec(
     physics
         ``"none"``, or ``"mujoco"``: also replay the mission in MuJoCo
         (:func:`physics_metrics`) right after it ran, from its result in memory.
+    dynamics
+        The dynamic motion model (default) or the thesis's kinematic one (``False``).
 
     Returns
     -------
@@ -843,7 +891,7 @@ def run_mission_spec(
     if physics not in PHYSICS_ENGINES:
         raise InvalidInputError(f"physics must be one of {PHYSICS_ENGINES}, got {physics!r}")
     scenario = Scenario.from_dict(spec["scenario"])
-    run = run_scenario(scenario, safety=bool(safety))
+    run = run_scenario(scenario, safety=bool(safety), dynamics=bool(dynamics))
     metrics = mission_metrics(run.result)
     if physics != "none":
         metrics.update(physics_metrics(run, physics))
@@ -985,7 +1033,7 @@ class _Ledger:
     def scan(cls, path: Path, physics: str = "none") -> _Ledger:
         import array
 
-        codes = {s: k for k, s in enumerate(("on", "off"))}
+        codes = {s: k for k, s in enumerate(ALL_SETTINGS)}
         index, setting, final = array.array("q"), array.array("b"), array.array("b")
         seeds: set[int] = set()
         for rec in iter_records(path):
@@ -1000,7 +1048,8 @@ class _Ledger:
         keep = np.zeros(idx.size, dtype=bool)
         done: dict[str, NDArray[np.int64]] = {}
         if idx.size:
-            key = idx * 4 + (code.astype(np.int64) + 1)  # one integer per (index, setting)
+            # one integer per (index, setting): codes -1 .. len - 1 shifted to 0 .. len
+            key = idx * (len(ALL_SETTINGS) + 1) + (code.astype(np.int64) + 1)
             _, first_rev = np.unique(key[::-1], return_index=True)
             keep[idx.size - 1 - first_rev] = True  # the last line of each pair
         for s, k in codes.items():
@@ -1330,6 +1379,7 @@ def run_campaign(
     max_in_flight: int | None = None,
     physics: str = "none",
     escape: str | None = None,
+    dynamics: str = "on",
 ) -> CampaignResult:
     """Run a Monte Carlo fault campaign (ch. 5's mission, randomised) and aggregate it.
 
@@ -1392,6 +1442,11 @@ def run_campaign(
         ``"thesis"`` or ``"planned"`` (``MotionParams.escape``) for every mission;
         ``None`` (default) keeps the missions' own (the package default ``"planned"``).
         Resume does not tell settings apart: use one ``out_dir`` per escape mode.
+    dynamics
+        ``"on"`` (default: velocity state and the friction / ZMP / drive limits,
+        :mod:`mrs_convex.sim.dynamics`), ``"off"`` (the thesis's kinematic model; settings
+        ``"on-kinematic"`` / ``"off-kinematic"``) or ``"both"`` (side by side on the same
+        missions). A custom ``runner`` gets ``dynamics=False`` for a kinematic setting.
 
     Returns
     -------
@@ -1415,6 +1470,10 @@ def run_campaign(
     seed = _check_int("seed", seed, 0)
     if safety not in SAFETY_SETTINGS:
         raise InvalidInputError(f"safety must be one of {sorted(SAFETY_SETTINGS)}, got {safety!r}")
+    if dynamics not in DYNAMICS_SETTINGS:
+        raise InvalidInputError(
+            f"dynamics must be one of {sorted(DYNAMICS_SETTINGS)}, got {dynamics!r}"
+        )
     if workers is None:
         workers = os.cpu_count() or 1
     workers = _check_int("workers", workers, 0)
@@ -1445,7 +1504,7 @@ def run_campaign(
             f"{results_path} holds a campaign with seed(s) {sorted(ledger.seeds)}, not "
             f"{seed}; use another out_dir or resume=False"
         )
-    settings = SAFETY_SETTINGS[safety]
+    settings = tuple(s + d for d in DYNAMICS_SETTINGS[dynamics] for s in SAFETY_SETTINGS[safety])
     skipped = sum(int(np.count_nonzero(ledger.done[s] < n_missions)) for s in settings)
     todo = len(settings) * n_missions - skipped
     if skipped:
@@ -1585,7 +1644,7 @@ def _summarize_file(
     -- the records :func:`load_records` would keep, without holding them.
     """
     keep = _Ledger.scan(path).keep
-    stats = {s: _SettingStats() for s in ("on", "off") if s in settings}
+    stats = {s: _SettingStats() for s in ALL_SETTINGS if s in settings}
     for j, rec in enumerate(iter_records(path)):
         if j < keep.size and keep[j] and int(rec["index"]) < n_missions:
             st = stats.get(str(rec["safety"]))
@@ -1683,7 +1742,14 @@ class _SettingStats:
     instead of the ~2 kB of a record.
     """
 
-    _COUNTED = ("collision_steps", "outside_steps", "balance_loss_steps")
+    _COUNTED = (
+        "collision_steps",
+        "outside_steps",
+        "balance_loss_steps",
+        "friction_steps",
+        "zmp_steps",
+        "drive_steps",
+    )
     _MARGINS = ("min_clearance", "min_boundary", "min_balance")
 
     def __init__(self) -> None:
@@ -1696,6 +1762,7 @@ class _SettingStats:
         self.counted = {k: [0, 0] for k in self._COUNTED}  # [missions, steps]
         self.formation = [0, 0]  # [missions, total]
         self.interventions = 0
+        self.mission_time = array.array("d")  # simulated time of each successful mission, s
         self.margins = {k: array.array("d") for k in self._MARGINS}
         self.wall = array.array("d")
         self.by_robots: dict[int, list[int]] = {}  # n -> [missions, successes]
@@ -1748,6 +1815,8 @@ class _SettingStats:
         self.formation[0] += f > 0
         self.formation[1] += int(f)
         self.interventions += int(r.get("safety_interventions") or 0)
+        if status == "success" and r.get("sim_time") is not None:
+            self.mission_time.append(float(r["sim_time"]))
         for key in self._MARGINS:
             if r.get(key) is not None:
                 self.margins[key].append(float(r[key]))
@@ -1786,6 +1855,12 @@ class _SettingStats:
             "collisions": self._count("collision_steps"),
             "outside_object": self._count("outside_steps"),
             "balance_losses": self._count("balance_loss_steps"),
+            "friction_over": self._count("friction_steps"),
+            "zmp_over": self._count("zmp_steps"),
+            "drive_over": self._count("drive_steps"),
+            "mission_time_mean": (
+                float(np.mean(self.mission_time)) if len(self.mission_time) else None
+            ),
             "formation_failures": {"missions": self.formation[0], "total": self.formation[1]},
             "safety_interventions": self.interventions,
             "min_clearance": _stats(self.margins["min_clearance"]),
@@ -1841,7 +1916,7 @@ class _SettingStats:
 
 def _accumulate(records: Iterable[Mapping[str, Any]]) -> dict[str, _SettingStats]:
     """Per-setting aggregates of ``records``, in the order on, off (present ones only)."""
-    stats = {s: _SettingStats() for s in ("on", "off")}
+    stats = {s: _SettingStats() for s in ALL_SETTINGS}
     for r in records:
         st = stats.get(r["safety"])
         if st is not None:
@@ -1887,6 +1962,9 @@ def _fmt(value: Any, spec: str = ".3f") -> str:
     return "-" if value is None else format(value + 0.0, spec)  # + 0.0: no "-0.0000"
 
 
+_NONE = {"missions": "-", "steps": "-"}
+
+
 def format_summary(summary: Mapping[str, Any]) -> str:
     """The summary as a plain-text table, one column per safety setting."""
     settings = summary.get("settings", {})
@@ -1910,6 +1988,22 @@ def format_summary(summary: Mapping[str, Any]) -> str:
         (
             "balance lost (missions/instants)",
             lambda s: "{missions}/{steps}".format(**s["balance_losses"]),
+        ),
+        (
+            "|a| > mu g (missions/steps)",
+            lambda s: "{missions}/{steps}".format(**s.get("friction_over", _NONE)),
+        ),
+        (
+            "ZMP outside support (missions/steps)",
+            lambda s: "{missions}/{steps}".format(**s.get("zmp_over", _NONE)),
+        ),
+        (
+            "|a| > drive limit (missions/steps)",
+            lambda s: "{missions}/{steps}".format(**s.get("drive_over", _NONE)),
+        ),
+        (
+            "mean mission time (successes) [s]",
+            lambda s: _fmt(s.get("mission_time_mean"), ".2f"),
         ),
         ("formation solve failures", lambda s: str(s["formation_failures"]["total"])),
         ("min clearance - rho_c [m]", lambda s: _fmt(s["min_clearance"]["min"], "+.4f")),
@@ -2003,7 +2097,12 @@ def _plot_stats(stats: Mapping[str, _SettingStats], out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     settings = list(stats)
-    colors = {"on": "tab:blue", "off": "tab:orange"}
+    colors = {
+        "on": "tab:blue",
+        "off": "tab:orange",
+        "on-kinematic": "tab:green",
+        "off-kinematic": "tab:red",
+    }
     paths: list[Path] = []
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))

@@ -17,7 +17,8 @@ Subcommands
     Optimal formation (thesis Eq. 2.12, or Eq. 3.2 with ``--faulty``).
 ``bench [formation|safety|plan|all|campaign-memory]``
     Backend comparison (see :mod:`mrs_convex.bench`); the kind defaults to ``all``.
-``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off] [--escape MODE] [--force]``
+``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off] [--dynamics on|off]
+[--escape MODE] [--force]``
     Run a scenario file (mission or one stage): log, figures, GIF, summary. DIR holds
     one run (``DIR/manifest.json`` lists what was written; the next run removes it).
 ``physics LOG.json --out DIR [--mass KG] [--h M] [--mu MU] [--each-stage]``
@@ -391,6 +392,14 @@ def _add_campaign(sub: Any) -> None:
         help="escape at a trap for every mission (default: planned, the package default); "
         "use one DIR per setting",
     )
+    p.add_argument(
+        "--dynamics",
+        choices=["on", "off", "both"],
+        default="on",
+        help="motion model: on (default) = velocity state with friction / ZMP / drive "
+        "limits; off = the thesis's kinematic model (settings '<safety>-kinematic'); both = "
+        "side by side on the same missions",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="campaign directory")
     p.add_argument("--fresh", action="store_true", help="discard DIR/results.jsonl, no resume")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -450,6 +459,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             max_in_flight=args.max_in_flight,
             physics=args.physics,
             escape=args.escape,
+            dynamics=args.dynamics,
         )
     except KeyboardInterrupt:
         sys.stderr.write(
@@ -499,6 +509,14 @@ def _add_simulate(sub: Any) -> None:
         "thesis = the local rule of Sec. 3.4 / 4.2 alone; planned = that rule, and the "
         "complete planner when it fails, a trap repeats or the budget is spent",
     )
+    p.add_argument(
+        "--dynamics",
+        choices=["on", "off"],
+        default=None,
+        help="motion model (default: the scenario's 'dynamics', itself on by default): on = "
+        "velocity state, rest to rest, friction / ZMP / drive limits; off = the thesis's "
+        "kinematic model (any velocity at once)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--force",
@@ -545,8 +563,10 @@ def _summary(run: Any, wall: float, written: Sequence[Path]) -> str:
         t_end = float(res.t[-1])
     sim = f", {t_end:.3f} s simulated" if t_end is not None else ""
     safety = "on" if sc.safety.enabled else "off"
+    dyn = "on" if sc.dynamics.enabled else "off"
     lines.append(
         f"scenario {sc.name!r} (kind {sc.kind}): {status}{sim}, wall {wall:.1f} s, safety {safety}"
+        f", dynamics {dyn}"
     )
     if run.failure:
         lines.append(f"  failure: {run.failure}")
@@ -687,6 +707,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _check_output_dir(out)
     previous = _previous_outputs(out, args.force)  # refused before the run, not after
     safety = None if args.safety is None else args.safety == "on"
+    dynamics = None if args.dynamics is None else args.dynamics == "on"
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -710,7 +731,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     wall0 = time.perf_counter()
     try:
-        run = run_scenario(scenario, safety=safety, progress=progress)
+        run = run_scenario(scenario, safety=safety, progress=progress, dynamics=dynamics)
         if bar is not None:
             bar.update(1)
             bar.set_postfix_str("plots", refresh=True)

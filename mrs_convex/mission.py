@@ -49,6 +49,8 @@ from .params import (
 from .util import check_obstacles, check_type, finite_or_none, obstacle_dict
 
 __all__ = [
+    "PACKAGE_DYNAMICS",
+    "PACKAGE_SAFETY",
     "Fault",
     "MissionResult",
     "MissionStage",
@@ -57,6 +59,13 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: The package's default safety layer for whole missions: on (the thesis's IAPF alone:
+#: ``safety=None``).
+PACKAGE_SAFETY = SafetyParams()
+#: The package's default motion model for whole missions: velocity state with the
+#: friction, ZMP and drive limits (the thesis's kinematic model: ``dynamics=None``).
+PACKAGE_DYNAMICS = DynamicsParams()
 
 FloatArray = NDArray[np.float64]
 
@@ -439,12 +448,12 @@ def run_mission(
     reposition: IAPFParams | None = None,
     transport_params: IAPFParams | None = None,
     motion: MotionParams | None = None,
-    safety: SafetyParams | None = None,
+    safety: SafetyParams | None = PACKAGE_SAFETY,
     formation_kwargs: Mapping[str, Any] | None = None,
     goal_tol: float | None = None,
     max_time: float | None = None,
     progress: Callable[[str], None] | None = None,
-    dynamics: DynamicsParams | None = None,
+    dynamics: DynamicsParams | None = PACKAGE_DYNAMICS,
 ) -> MissionResult:
     """Run the whole mission of chapter 5: formation, transport legs, faults, reconfiguration.
 
@@ -480,14 +489,15 @@ def run_mission(
     motion
         Time step and the conditions of Sec. 3.6 (shared by all stages).
     safety
-        QP safety layer; default ``SafetyParams(enabled=False)`` (the thesis's IAPF
-        exactly). ``mrs-convex simulate`` turns it on by default.
+        QP safety layer; default :data:`PACKAGE_SAFETY` (``SafetyParams()``, on). ``None``
+        or ``enabled=False`` runs the thesis's IAPF exactly.
     formation_kwargs
         Extra keyword arguments of ``solve_formation`` (``method``, ``backend``,
         ``starts``, ``seed``).
     dynamics
-        The motion model of every repositioning and transport leg: ``None`` or disabled
-        for the thesis's kinematic model (instant velocity), enabled
+        The motion model of every repositioning and transport leg; default
+        :data:`PACKAGE_DYNAMICS` (``DynamicsParams()``, on). ``None`` or disabled for the
+        thesis's kinematic model (instant velocity), enabled
         :class:`~mrs_convex.params.DynamicsParams` for velocity state, rest to rest, and
         the friction / ZMP / drive limits (:mod:`mrs_convex.sim.dynamics`).
     goal_tol

@@ -8,6 +8,7 @@ the README (``## Scenario files``); in short::
     name = "demo"
     kind = "mission"            # "formation" | "reconfiguration" | "transport" | "mission"
     safety = true               # or a [safety] table of SafetyParams fields
+    dynamics = true             # or a [dynamics] table of DynamicsParams fields
 
     [object]
     vertices = [[0, 0], [4, 0], [4, 3], [0, 3]]
@@ -56,7 +57,7 @@ from numpy.typing import NDArray
 from .exceptions import InvalidInputError, ScenarioError
 from .geometry import ConvexPolygon, Obstacle
 from .mission import Fault, Waypoint
-from .params import FormationParams, IAPFParams, MotionParams, SafetyParams
+from .params import DynamicsParams, FormationParams, IAPFParams, MotionParams, SafetyParams
 
 __all__ = ["SCENARIO_KINDS", "Scenario", "ScenarioRun", "load_scenario", "run_scenario"]
 
@@ -77,6 +78,7 @@ _TOP_KEYS = (
     "description",
     "kind",
     "safety",
+    "dynamics",
     "object",
     "robots",
     "obstacles",
@@ -285,6 +287,7 @@ class Scenario:
     transport: IAPFParams = field(default_factory=IAPFParams.transport)
     motion: MotionParams = field(default_factory=MotionParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
+    dynamics: DynamicsParams = field(default_factory=DynamicsParams)
     goal_tol: float | None = None
     max_time: float | None = None
     description: str = ""
@@ -294,6 +297,10 @@ class Scenario:
     def robot_count(self) -> int:
         """Number of robots n (healthy and failed)."""
         return int(self.n_robots) if self.robots is None else int(self.robots.shape[0])
+
+    def with_dynamics(self, enabled: bool) -> Scenario:
+        """The same scenario with the dynamic motion model on or off (off: the thesis's)."""
+        return dataclasses.replace(self, dynamics=self.dynamics.replace(enabled=bool(enabled)))
 
     def with_safety(self, enabled: bool) -> Scenario:
         """The same scenario with the safety layer switched on or off."""
@@ -360,6 +367,14 @@ class Scenario:
             safety, _ = _params(SafetyParams, raw_safety, "safety", SafetyParams())
         else:
             raise _fail("safety", raw_safety, "true, false or a [safety] table")
+        raw_dynamics = data.get("dynamics", True)
+        if isinstance(raw_dynamics, bool):
+            dynamics = DynamicsParams(enabled=raw_dynamics)
+        elif isinstance(raw_dynamics, dict):
+            # a [dynamics] table turns the model on unless it says enabled = false
+            dynamics, _ = _params(DynamicsParams, raw_dynamics, "dynamics", DynamicsParams())
+        else:
+            raise _fail("dynamics", raw_dynamics, "true, false or a [dynamics] table")
         mission = data.get("mission", {})
         _table(mission, "mission", ("goal_tol", "max_time"))
         goal_tol = (
@@ -442,6 +457,7 @@ class Scenario:
             transport=transport,
             motion=motion,
             safety=safety,
+            dynamics=dynamics,
             goal_tol=goal_tol,
             max_time=max_time,
             description=description,
@@ -473,6 +489,7 @@ class Scenario:
             "transport": self.transport.as_dict(),
             "motion": self.motion.as_dict(),
             "safety": self.safety.as_dict(),
+            "dynamics": self.dynamics.as_dict(),
         }
         if self.failed:
             out["robots"]["failed"] = list(self.failed)
@@ -741,6 +758,7 @@ def run_scenario(
     *,
     safety: bool | None = None,
     progress: Callable[[str], None] | None = None,
+    dynamics: bool | None = None,
 ) -> ScenarioRun:
     """Run what the scenario describes (its ``kind``).
 
@@ -752,11 +770,17 @@ def run_scenario(
         Override the scenario's safety switch (``None`` keeps it).
     progress
         Called with a short description as each stage starts.
+    dynamics
+        Override the scenario's motion model: ``True`` velocity state with the friction,
+        ZMP and drive limits (the file's default), ``False`` the thesis's kinematic model
+        (``None`` keeps the file's).
     """
     from .formation import solve_formation
 
     if safety is not None:
         scenario = scenario.with_safety(safety)
+    if dynamics is not None:
+        scenario = scenario.with_dynamics(dynamics)
     sc = scenario
     fkw = dict(sc.formation_kwargs)
 
@@ -784,6 +808,7 @@ def run_scenario(
             goal_tol=sc.goal_tol,
             max_time=sc.max_time,
             progress=progress,
+            dynamics=sc.dynamics,
         )
         form = res.stages[0].result if res.stages and res.stages[0].kind == "formation" else None
         return ScenarioRun(
@@ -823,6 +848,7 @@ def run_scenario(
             targets=sc.targets,
             formation_kwargs=fkw or None,
             robot_ids=list(range(1, q.shape[0] + 1)),
+            dynamics=sc.dynamics,
         )
         failed_obs = tuple(
             Obstacle(f"robot {k}", q[k - 1], sc.formation.r, failed_robot=k) for k in sc.failed
@@ -855,6 +881,7 @@ def run_scenario(
             safety=sc.safety,
             robot_ids=ids,
             t0=t,
+            dynamics=sc.dynamics,
         )
         legs.append(tr)
         poly, robots = tr.final_polygon, np.array(tr.final_robots, dtype=float)

@@ -99,7 +99,9 @@ def scenario_run(
             q = start(sc)
             if q is not None:
                 s = dataclasses.replace(sc, robots=np.asarray(q, dtype=float), n_robots=None)
-        return scenario.run_scenario(s, safety=safety)
+        # The thesis's kinematic model (instant velocity), explicitly: the package's default
+        # is the dynamic one (velocity state, friction / ZMP / drive limits).
+        return scenario.run_scenario(s, safety=safety, dynamics=False)
 
     return ctx.memo(memo_key or f"run:{key}", compute)
 

@@ -53,6 +53,8 @@ def _argv(out, n=N, *extra):
         str(SEED),
         "--safety",
         "on",
+        "--dynamics",
+        "off",
         "--out",
         str(out),
         "--no-progress",
@@ -115,10 +117,11 @@ def test_physics_fields_match_a_direct_replay_of_the_exported_mission(
         assert main(export) == 0
         toml = tmp_path / f"mission-{SEED}-{i}.toml"
         if i == 0:  # the user's path: simulate writes log.json, the replay reads it
-            assert main(["simulate", str(toml), "--out", str(tmp_path / "run0")]) in (0, 1)
+            run0 = ["simulate", str(toml), "--out", str(tmp_path / "run0"), "--dynamics", "off"]
+            assert main(run0) in (0, 1)
             rep = replay(tmp_path / "run0" / "log.json")
         else:
-            rep = replay(run_scenario(load_scenario(toml), safety=True))
+            rep = replay(run_scenario(load_scenario(toml), safety=True, dynamics=False))
         capsys.readouterr()
         p = rec["physics"]
         assert p["verdict"] == rep.verdict
@@ -135,7 +138,7 @@ def test_physics_fields_match_a_direct_replay_of_the_exported_mission(
 
 def test_summary_counts_equal_the_records(phys_campaign):
     records = phys_campaign["records"]
-    s = phys_campaign["summary"]["settings"]["on"]["physics"]
+    s = phys_campaign["summary"]["settings"]["on-kinematic"]["physics"]
     ps = [r["physics"] for r in records]
     assert s["checked"] == s["replayed"] == len(records)
     assert s["no_motion"] == s["not_run"] == s["errors"] == 0
@@ -148,7 +151,7 @@ def test_summary_counts_equal_the_records(phys_campaign):
     assert s["max_tilt"]["median"] == pytest.approx(float(np.median([p["max_tilt"] for p in ps])))
     assert s["wall_time"]["total"] == pytest.approx(sum(r["physics_wall"] for r in records))
     # summarize() of the records gives the same block as the campaign's streamed summary
-    assert cp.summarize(records)["settings"]["on"]["physics"] == s
+    assert cp.summarize(records)["settings"]["on-kinematic"]["physics"] == s
 
 
 def test_resume_reruns_records_without_physics(phys_campaign, tmp_path, capsys):
@@ -172,7 +175,7 @@ def test_resume_reruns_records_without_physics(phys_campaign, tmp_path, capsys):
         for r in phys_campaign["records"]
     ]
     assert det == want
-    summary = json.loads((out / cp.SUMMARY_FILE).read_text())["settings"]["on"]["physics"]
+    summary = json.loads((out / cp.SUMMARY_FILE).read_text())["settings"]["on-kinematic"]["physics"]
     assert summary["replayed"] == N
 
 
@@ -186,6 +189,7 @@ def test_dask_cluster_gives_the_pool_physics_records(phys_campaign, tmp_path):
             SEED,
             tmp_path,
             safety="on",
+            dynamics="off",
             scheduler=cluster.scheduler_address,
             progress=False,
             plots=False,
@@ -197,14 +201,16 @@ def test_dask_cluster_gives_the_pool_physics_records(phys_campaign, tmp_path):
         return [{k: v for k, v in r.items() if k not in cp.NONDETERMINISTIC_FIELDS} for r in rs]
 
     assert det(res.records) == det(phys_campaign["records"])
-    assert res.summary["settings"]["on"]["physics"]["falls"] == N
+    assert res.summary["settings"]["on-kinematic"]["physics"]["falls"] == N
 
 
 def test_missing_mujoco_is_a_package_error_before_any_mission(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "mujoco", None)  # what an install without the extra sees
     out = tmp_path / "camp"
     with pytest.raises(DependencyError, match=r'pip install "mrs_convex\[physics\]"'):
-        cp.run_campaign(2, SEED, out, safety="on", workers=0, physics="mujoco", progress=False)
+        cp.run_campaign(
+            2, SEED, out, safety="on", dynamics="off", workers=0, physics="mujoco", progress=False
+        )
     assert not out.exists()  # nothing ran, nothing was written
     assert main(_argv(out, 2, "--workers", "0", "--physics", "mujoco")) == 2
     err = capsys.readouterr().err
@@ -212,7 +218,7 @@ def test_missing_mujoco_is_a_package_error_before_any_mission(tmp_path, monkeypa
     assert not out.exists()
 
 
-def _raising_runner(spec, safety, *, physics="none"):
+def _raising_runner(spec, safety, *, physics="none", **kw):
     raise RuntimeError("boom")
 
 
@@ -226,7 +232,7 @@ def test_missions_without_motion_and_raising_missions(tmp_path):
     # seed 2026, mission 10: one survivor at waypoint I, the mission stops before moving
     spec = cp.generate_mission(SEED, 10)
     assert spec["campaign"]["expected_failure"]
-    run = run_scenario(Scenario.from_dict(spec["scenario"]), safety=True)
+    run = run_scenario(Scenario.from_dict(spec["scenario"]), safety=True, dynamics=False)
     got = cp.physics_metrics(run)
     assert got["physics"]["status"] == "no motion" and got["physics"]["holds"] is None
     with pytest.raises(InvalidInputError, match="mujoco"):
@@ -237,6 +243,7 @@ def test_missions_without_motion_and_raising_missions(tmp_path):
         SEED,
         tmp_path / "raise",
         safety="on",
+        dynamics="off",
         workers=0,
         runner=_raising_runner,
         physics="mujoco",
@@ -244,7 +251,7 @@ def test_missions_without_motion_and_raising_missions(tmp_path):
         plots=False,
     )
     assert [r["physics"]["status"] for r in res.records] == ["not run", "not run"]
-    ph = res.summary["settings"]["on"]["physics"]
+    ph = res.summary["settings"]["on-kinematic"]["physics"]
     assert ph["not_run"] == ph["checked"] == 2 and ph["replayed"] == 0
     assert "physics: replayed/no motion/not run/err" in cp.format_summary(res.summary)
     # a runner that cannot do the check is refused before anything runs
@@ -256,8 +263,8 @@ def test_missions_without_motion_and_raising_missions(tmp_path):
     with pytest.raises(InvalidInputError, match="physics must be one of"):
         cp.run_campaign(1, SEED, tmp_path / "bad", workers=0, physics="bullet")
     # a physics-off campaign has no physics fields, rows or figure
-    t = cp.MissionTask(SEED, 10, "on", cp.generate_mission, cp.run_mission_spec)
+    t = cp.MissionTask(SEED, 10, "on-kinematic", cp.generate_mission, cp.run_mission_spec)
     rec = cp.evaluate_mission(t)
     assert rec["physics"] is None and rec["physics_wall"] is None
-    assert "physics" not in cp.summarize([rec])["settings"]["on"]
+    assert "physics" not in cp.summarize([rec])["settings"]["on-kinematic"]
     assert "physics:" not in cp.format_summary(cp.summarize([rec]))

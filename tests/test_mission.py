@@ -33,6 +33,7 @@ def small(**kw: object) -> MissionResult:
         "obstacles": OBSTACLES,
         "formation": FORMATION,
         "safety": SafetyParams(enabled=False),
+        "dynamics": None,  # the thesis's kinematic model (the package default is dynamic)
     }
     args.update(kw)
     return run_mission(PENTAGON, WAYPOINTS, **args)  # type: ignore[arg-type]
@@ -168,7 +169,7 @@ def test_fault_at_the_start_reconfigures_before_departure() -> None:
 def test_explicit_positions_move_with_the_object_to_the_first_waypoint() -> None:
     square = ConvexPolygon([[10, 10], [14, 10], [14, 13], [10, 13]])  # centroid (12, 11.5)
     q = [[10.6, 10.5], [13.4, 10.5], [13.4, 12.5], [10.6, 12.5]]
-    m = run_mission(square, [[0, 0], [6, 0]], robots=q)
+    m = run_mission(square, [[0, 0], [6, 0]], robots=q, safety=None, dynamics=None)
     np.testing.assert_allclose(m.polygon.centroid, [0, 0], atol=1e-12)
     np.testing.assert_allclose(m.initial_positions, np.array(q) - [12, 11.5])
     assert m.success and [w.label for w in m.waypoints] == ["I", "II"]

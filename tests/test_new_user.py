@@ -80,7 +80,7 @@ def test_the_mission_time_limit_has_a_step_budget_too():
 
     poly = ConvexPolygon([[-1.5, -1.0], [1.5, -1.0], [1.5, 1.0], [-1.5, 1.0]])
     with pytest.raises(InvalidInputError, match=r"mission max_time = 1e\+06 s .* 500,000,000"):
-        run_mission(poly, [[0, 0], [1, 0]], n_robots=3, max_time=1e6)
+        run_mission(poly, [[0, 0], [1, 0]], n_robots=3, max_time=1e6, dynamics=None)
 
 
 # -- 4. bench without a kind ---------------------------------------------------------------

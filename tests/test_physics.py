@@ -182,6 +182,27 @@ def test_a_transport_with_the_thesis_timing_slips_in_its_first_steps() -> None:
     assert report.stages[0].t_slip == pytest.approx(leg.t[1])
 
 
+def test_a_dynamic_transport_leg_holds_in_mujoco() -> None:
+    """The same leg as above with the package's dynamic motion model (issue 12: velocity
+    state, |a| <= eta mu g, ZMP rows, rest to rest): slip < 1 cm, tilt < 0.5 deg, no fall."""
+    from mrs_convex.params import DynamicsParams
+
+    poly = ConvexPolygon([[-1.0, -0.8], [1.2, -0.8], [1.0, 1.0], [-1.0, 0.9]])
+    q = np.array([[-0.6, -0.5], [0.7, -0.5], [0.6, 0.6], [-0.6, 0.6]])
+    leg = transport(
+        poly,
+        q,
+        poly.centroid + np.array([1.5, 0.0]),
+        safety=SafetyParams(),
+        dynamics=DynamicsParams(),
+    )
+    assert leg.success
+    assert leg.speed[0] < 0.01  # from rest: one step of acceleration
+    report = replay(leg)
+    assert report.holds, report.verdict
+    assert report.max_slip < 0.01 and report.max_tilt < 0.5 and report.fell_at is None
+
+
 def test_a_smooth_leg_with_bounded_acceleration_holds() -> None:
     """The same kind of leg, rest to rest, with a cycloidal profile
     x(t) = D (s - sin(2 π s) / (2 π)), s = t / T: peak acceleration 2 π D / T^2 = 2.5 m/s^2."""
@@ -211,6 +232,7 @@ def mission():
         faults=[Fault((2,), at_time=0.4)],
         formation=FormationParams(margin=0.2),
         safety=SafetyParams(enabled=False),
+        dynamics=None,  # the thesis's kinematic timing
     )
 
 

@@ -287,6 +287,8 @@ def test_simulate_small_mission_end_to_end(
             "--animate",
             "--frames",
             "40",
+            "--dynamics",
+            "off",  # the thesis's timing: the fault acts at t = 0.4 s exactly
             "--safety",
             "off",
         ]
