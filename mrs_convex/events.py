@@ -91,6 +91,7 @@ FAILURE_KINDS: dict[str, str] = {
     "too_few_robots": "fewer than 3 survivors (Sec. 3.1: n - m >= 3)",
     "mission_time_limit": "the mission's own time limit was reached",
     "goal_missed": "the mission ended away from its last waypoint",
+    "object_fell": "co-simulated in MuJoCo, the object fell off its supports",
 }
 
 

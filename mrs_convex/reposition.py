@@ -729,21 +729,31 @@ def _move_robot(
     safety_filter: Any,
     t_start: float,
     dynamics: DynamicsParams | None = None,
+    *,
+    physics: Any = None,
 ) -> RobotMove:
-    """Simulate one robot's IAPF repositioning (Sec. 3.3-3.6) on the kernel."""
+    """Simulate one robot's IAPF repositioning (Sec. 3.3-3.6) on the kernel.
+
+    With ``physics`` (a :class:`~mrs_convex.physics.cosim.CoSimulation`) the move runs on
+    its MuJoCo state source: the mover slides without friction, the object is measured.
+    """
     keep = getattr(safety_filter, "rho", None)  # the filter's barrier radius
     ctrl = MoverController(
         robot, row, robot_ids, target, polygon, obs, obs_labels, supports, iapf, motion, keep=keep
     )
     rows = [row]
-    monitors = (
+    monitors: tuple[Any, ...] = (
         Clearance(obs, obs_labels, rows, robot_ids, iapf.rho_c, tol=_CHECK_TOL),
         Boundary(polygon, rows, robot_ids, tol=_CHECK_TOL),
         Balance(supports, rows, robot_ids, tol=_CHECK_TOL),
     )
+    source: Any = MoverState(positions, row, polygon.centroid)
+    if physics is not None:  # co-simulation: the object's pose is measured in MuJoCo
+        source = physics.mover_source(polygon, positions, row, robot_ids, t_start)
+        monitors += physics.monitors()
     traj = simulate(
         ctrl,
-        MoverState(positions, row, polygon.centroid),
+        source,
         motion,
         target,
         safety=safety_filter,
@@ -771,6 +781,7 @@ def reconfigure(
     robot_ids: Sequence[int] | None = None,
     t0: float = 0.0,
     dynamics: DynamicsParams | None = None,
+    physics: Any = None,
 ) -> ReconfigurationResult:
     """Accommodate severe faults: new formation, reassignment, one-by-one repositioning.
 
@@ -818,6 +829,11 @@ def reconfigure(
         Enabled :class:`~mrs_convex.params.DynamicsParams`: each mover has velocity state,
         starts and ends at rest and keeps its drive limit (and, with ``safety``, the
         braking-aware keep-in, clearance and balance rows); :mod:`mrs_convex.sim.dynamics`.
+    physics
+        ``None`` (kinematic) or a :class:`~mrs_convex.physics.cosim.CoSimulation`: every
+        move runs on its MuJoCo state source (the mover SLIDEs, the other robots --
+        the failed ones too -- SUPPORT; the object's pose is measured; a fall ends the
+        move with failure ``"object_fell"``).
 
     Returns
     -------
@@ -1027,6 +1043,7 @@ def reconfigure(
             safety_filter,
             t,
             dynamics,
+            physics=physics,
         )
         events.extend(move.trajectory.events)  # type: ignore[union-attr]
         moves[robot] = move

@@ -30,7 +30,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,6 +45,9 @@ from .sim.loop import Command, RigidBodyState, State, simulate
 from .sim.monitors import Clearance
 from .sim.trajectory import RunStatus, TemporaryTarget, Trajectory, Violation
 from .util import check_obstacles, check_robot_ids, check_time, check_type, jsonable, obstacle_dict
+
+if TYPE_CHECKING:
+    from .physics.cosim import CoSimulation
 
 __all__ = [
     "RigidBodyController",
@@ -600,6 +603,7 @@ def transport(
     t0: float = 0.0,
     t_stop: float | None = None,
     dynamics: DynamicsParams | None = None,
+    physics: CoSimulation | None = None,
 ) -> TransportResult:
     """Carry the object as one rigid body to ``goal`` (thesis ch. 4).
 
@@ -663,6 +667,11 @@ def transport(
         drive limit and the ZMP inside the support hull (:mod:`mrs_convex.sim.dynamics`;
         through the filter's dynamic rows when ``safety`` is enabled). ``run_mission`` and
         ``run_scenario`` default to dynamics on.
+    physics
+        ``None`` (the rigid body of Sec. 4.1, Euler) or a
+        :class:`~mrs_convex.physics.cosim.CoSimulation`: the leg runs on its MuJoCo state
+        source (the controller reads the measured c_o every step) and a fall of the
+        object ends the leg (failure ``"object_fell"``).
 
     Returns
     -------
@@ -738,13 +747,18 @@ def transport(
     # Boundary and balance are invariant under the rigid translation of Sec. 4.1: only the
     # clearance is monitored (the mission measures the others at the start).
     clearance_monitor = Clearance(xy, labels, range(n), ids, iapf.rho_c, tol=_COLLISION_TOL)
+    source: Any = RigidBodyState(q0, c0)
+    monitors: tuple[Any, ...] = (clearance_monitor,)
+    if physics is not None:  # co-simulation: the object's pose is measured in MuJoCo
+        source = physics.transport_source(polygon, q0, ids, float(t0))
+        monitors += physics.monitors()
     traj = simulate(
         ctrl,
-        RigidBodyState(q0, c0),
+        source,
         motion,
         c_goal,
         safety=filt,
-        monitors=(clearance_monitor,),
+        monitors=monitors,
         escape=EscapePolicy(ctrl, c_goal, motion, stall="displacement"),
         t0=float(t0),
         t_stop=t_stop,
