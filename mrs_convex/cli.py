@@ -18,7 +18,7 @@ Subcommands
 ``bench [formation|safety|plan|all|campaign-memory]``
     Backend comparison (see :mod:`mrs_convex.bench`); the kind defaults to ``all``.
 ``simulate SCENARIO.toml --out DIR [--animate] [--safety on|off] [--dynamics on|off]
-[--escape MODE] [--force]``
+[--escape MODE] [--physics none|mujoco] [--force]``
     Run a scenario file (mission or one stage): log, figures, GIF, summary. DIR holds
     one run (``DIR/manifest.json`` lists what was written; the next run removes it).
 ``physics LOG.json --out DIR [--mass KG] [--h M] [--mu MU] [--each-stage]``
@@ -517,6 +517,14 @@ def _add_simulate(sub: Any) -> None:
         "velocity state, rest to rest, friction / ZMP / drive limits; off = the thesis's "
         "kinematic model (any velocity at once)",
     )
+    p.add_argument(
+        "--physics",
+        choices=["none", "mujoco"],
+        default="none",
+        help="mujoco: co-simulate, the controllers read the object's pose from MuJoCo every "
+        'step (needs pip install "mrs_convex[physics]"); log.json gets the per-step slip, '
+        "tilt and the verdict (default: none, the kinematic model)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--force",
@@ -570,6 +578,8 @@ def _summary(run: Any, wall: float, written: Sequence[Path]) -> str:
     )
     if run.failure:
         lines.append(f"  failure: {run.failure}")
+    if getattr(run, "physics", None) is not None:
+        lines.append("  " + run.physics.summary().replace("\n", "\n  "))
     if sc.kind == "mission":
         lines.append(
             f"  centroid {res.goal_error:.4f} m from {res.waypoints[-1].label} "
@@ -696,6 +706,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         import dataclasses
 
         scenario = dataclasses.replace(scenario, motion=scenario.motion.replace(escape=args.escape))
+    if args.physics == "mujoco":
+        from .physics import require_mujoco
+
+        require_mujoco()  # DependencyError -> exit 2, nothing written
+        if scenario.kind == "formation":
+            raise CliError("--physics mujoco: a formation scenario has no motion to co-simulate")
     if args.animate and (args.fps <= 0 or args.frames < 2):
         raise CliError(f"--fps must be > 0 and --frames >= 2, got {args.fps} and {args.frames}")
     if args.animate and scenario.kind == "formation":
@@ -731,7 +747,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     wall0 = time.perf_counter()
     try:
-        run = run_scenario(scenario, safety=safety, progress=progress, dynamics=dynamics)
+        run = run_scenario(
+            scenario, safety=safety, progress=progress, dynamics=dynamics, physics=args.physics
+        )
         if bar is not None:
             bar.update(1)
             bar.set_postfix_str("plots", refresh=True)

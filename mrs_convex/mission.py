@@ -297,6 +297,7 @@ class MissionResult:
     params: dict[str, Any]
     unapplied_faults: tuple[Fault, ...] = ()
     failure_record: Failure | None = None
+    physics: Any = None  # physics.cosim.CoSimReport of a co-simulated mission
 
     @property
     def status(self) -> str:
@@ -347,6 +348,7 @@ class MissionResult:
             "params": self.params,
             "events": [e.as_dict() for e in self.events],
             "stages": [s.to_dict() for s in self.stages],
+            "physics": None if self.physics is None else self.physics.to_dict(),
         }
 
 
@@ -454,6 +456,7 @@ def run_mission(
     max_time: float | None = None,
     progress: Callable[[str], None] | None = None,
     dynamics: DynamicsParams | None = PACKAGE_DYNAMICS,
+    physics: Any = "none",
 ) -> MissionResult:
     """Run the whole mission of chapter 5: formation, transport legs, faults, reconfiguration.
 
@@ -507,6 +510,12 @@ def run_mission(
         ``motion.max_time``).
     progress
         Called with a short description as each stage starts (for progress bars).
+    physics
+        ``"none"`` (default: the kinematic model), ``"mujoco"`` or a fresh
+        :class:`~mrs_convex.physics.cosim.CoSimulation`: co-simulation, every stage runs
+        on a MuJoCo state source of one world (the controllers read the object's measured
+        pose every step; failed robots are lowered once transport resumes); the result's
+        ``physics`` is the :class:`~mrs_convex.physics.cosim.CoSimReport`.
 
     Returns
     -------
@@ -568,6 +577,11 @@ def run_mission(
         raise InvalidInputError(f"max_time must be a finite time > 0 s, got {max_time!r}")
     if max_time is not None:  # the mission's step budget (each stage's: MotionParams)
         check_step_budget(max_time, motion.dt, motion.max_steps, "mission max_time")
+    world = None
+    if not (isinstance(physics, str) and physics == "none"):
+        from .physics.cosim import co_simulation  # DependencyError before anything runs
+
+        world = co_simulation(physics, r=formation.r)
 
     offset = wps[0].position - polygon.centroid
     poly = polygon.translated(offset)
@@ -608,6 +622,8 @@ def run_mission(
     fault_list = _check_faults(faults, n, len(wps))
     team = _Team(q=q.copy(), ids=list(range(1, n + 1)), polygon=poly)
     initial = q.copy()
+    if world is not None:
+        world.start(poly, q, team.ids)
     params_log = {
         "formation": formation.as_dict(),
         "formation_kwargs": {k: v for k, v in fkw.items() if _plain(v)},
@@ -635,9 +651,15 @@ def run_mission(
             safety=safety,
             formation_kwargs=fkw or None,
             dynamics=dynamics,
+            physics=world,
         ),
         transport=partial(
-            transport, iapf=transport_params, motion=motion, safety=safety, dynamics=dynamics
+            transport,
+            iapf=transport_params,
+            motion=motion,
+            safety=safety,
+            dynamics=dynamics,
+            physics=world,
         ),
         robot_radius=formation.r,
         max_time=max_time,
@@ -694,6 +716,7 @@ def run_mission(
         params=params_log,
         unapplied_faults=unapplied,
         failure_record=record,
+        physics=None if world is None else world.report(),
     )
 
 

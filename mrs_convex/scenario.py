@@ -711,6 +711,9 @@ class ScenarioRun:
         The initial optimal formation, when one was solved (``robots.count``).
     obstacles
         Everything the robots avoided: environment obstacles, then failed robots.
+    physics
+        The :class:`~mrs_convex.physics.cosim.CoSimReport` of a co-simulated run
+        (``run_scenario(..., physics="mujoco")``), else ``None``.
     """
 
     scenario: Scenario
@@ -719,6 +722,7 @@ class ScenarioRun:
     initial_positions: FloatArray
     formation: Any = None
     obstacles: tuple[Obstacle, ...] = ()
+    physics: Any = None
 
     @property
     def success(self) -> bool:
@@ -740,6 +744,7 @@ class ScenarioRun:
             "object": {"vertices": self.polygon.vertices.tolist()},
             "initial_positions": self.initial_positions.tolist(),
             "initial_formation": None if self.formation is None else self.formation.to_dict(),
+            "physics": None if self.physics is None else self.physics.to_dict(),
             "obstacles": [
                 {
                     "label": o.label,
@@ -759,6 +764,7 @@ def run_scenario(
     safety: bool | None = None,
     progress: Callable[[str], None] | None = None,
     dynamics: bool | None = None,
+    physics: Any = "none",
 ) -> ScenarioRun:
     """Run what the scenario describes (its ``kind``).
 
@@ -774,6 +780,10 @@ def run_scenario(
         Override the scenario's motion model: ``True`` velocity state with the friction,
         ZMP and drive limits (the file's default), ``False`` the thesis's kinematic model
         (``None`` keeps the file's).
+    physics
+        ``"none"`` (kinematic) or ``"mujoco"``: co-simulation, every stage reads the
+        object's pose from one MuJoCo world (:mod:`mrs_convex.physics.cosim`); the run's
+        ``physics`` is the report. Without MuJoCo: ``DependencyError`` before anything runs.
     """
     from .formation import solve_formation
 
@@ -782,6 +792,15 @@ def run_scenario(
     if dynamics is not None:
         scenario = scenario.with_dynamics(dynamics)
     sc = scenario
+    world = None
+    if not (isinstance(physics, str) and physics == "none"):
+        from .physics.cosim import co_simulation
+
+        if sc.kind == "formation":
+            raise InvalidInputError(
+                "physics: a formation scenario has no motion to co-simulate (use physics 'none')"
+            )
+        world = co_simulation(physics, r=sc.formation.r)
     fkw = dict(sc.formation_kwargs)
 
     def note(text: str) -> None:
@@ -809,6 +828,7 @@ def run_scenario(
             max_time=sc.max_time,
             progress=progress,
             dynamics=sc.dynamics,
+            physics="none" if world is None else world,
         )
         form = res.stages[0].result if res.stages and res.stages[0].kind == "formation" else None
         return ScenarioRun(
@@ -818,6 +838,7 @@ def run_scenario(
             res.initial_positions,
             form,
             tuple(sc.obstacles) + tuple(res.failed_obstacles),
+            res.physics,
         )
 
     polygon = sc.polygon
@@ -849,11 +870,20 @@ def run_scenario(
             formation_kwargs=fkw or None,
             robot_ids=list(range(1, q.shape[0] + 1)),
             dynamics=sc.dynamics,
+            physics=world,
         )
         failed_obs = tuple(
             Obstacle(f"robot {k}", q[k - 1], sc.formation.r, failed_robot=k) for k in sc.failed
         )
-        return ScenarioRun(sc, res, polygon, q, form, tuple(sc.obstacles) + failed_obs)
+        return ScenarioRun(
+            sc,
+            res,
+            polygon,
+            q,
+            form,
+            tuple(sc.obstacles) + failed_obs,
+            None if world is None else world.report(),
+        )
 
     # transport: the MRS (object + robots) is placed on the first waypoint.
     from .transport import transport
@@ -882,6 +912,7 @@ def run_scenario(
             robot_ids=ids,
             t0=t,
             dynamics=sc.dynamics,
+            physics=world,
         )
         legs.append(tr)
         poly, robots = tr.final_polygon, np.array(tr.final_robots, dtype=float)
@@ -889,7 +920,8 @@ def run_scenario(
         if not tr.success:
             break
     result = legs[0] if len(legs) == 1 else TransportLegs(tuple(legs), tuple(sc.waypoints))
-    return ScenarioRun(sc, result, polygon, q, form, obstacles)
+    report = None if world is None else world.report()
+    return ScenarioRun(sc, result, polygon, q, form, obstacles, report)
 
 
 @dataclass
