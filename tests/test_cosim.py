@@ -1,0 +1,141 @@
+"""Co-simulation (issue 13, item 3): the controllers read the object's pose from MuJoCo.
+
+Real MuJoCo, short legs. The numbers: a velocity step Δv slips Δv^2 / (2 μ g)
+(PHYSICS.md; 0.2 m/s -> 4.1 mm with μ = 0.5), the thesis's 0 -> 10 m/s step slips
+metres and the object falls off the robots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from mrs_convex.exceptions import DependencyError, InvalidInputError
+from mrs_convex.geometry import ConvexPolygon
+from mrs_convex.params import IAPFParams, MotionParams
+from mrs_convex.reposition import reconfigure
+from mrs_convex.transport import transport
+
+pytest.importorskip("mujoco")
+
+from mrs_convex.physics.cosim import CoSimulation, co_simulation  # noqa: E402
+
+RECT = ConvexPolygon(np.array([[0, 0], [2, 0], [2, 1.5], [0, 1.5]], dtype=float))
+FOUR = np.array([[0.4, 0.3], [1.6, 0.3], [1.6, 1.2], [0.4, 1.2]])
+MU_G = 0.5 * 9.81
+
+
+def _leg(v_max: float, length: float = 0.5):
+    world = CoSimulation()
+    iapf = dataclasses.replace(IAPFParams.transport(), v_max=v_max)
+    goal = RECT.centroid + [length, 0.0]
+    tr = transport(RECT, FOUR, goal, iapf=iapf, physics=world)
+    return tr, world.report(), goal
+
+
+def test_a_smooth_leg_reaches_the_goal_with_the_measured_pose() -> None:
+    tr, rep, goal = _leg(0.2)
+    assert tr.success and rep.verdict == "holds"
+    # the controller saw the engine's c_o, row by row
+    assert np.array_equal(tr.centroid, rep.measured)
+    # ... and stopped when the *measured* c_o was within goal_tol of the goal
+    tol = MotionParams().goal_tol
+    assert np.linalg.norm(tr.centroid[-1] - goal) <= tol
+    # the start 0 -> 0.2 m/s slips dv^2 / (2 mu g) = 4.1 mm, then the object rides along
+    assert rep.max_slip == pytest.approx(0.2**2 / (2 * MU_G), rel=0.1)
+    assert rep.max_tilt < 0.05 and rep.fell_at is None
+    # the robots were driven by the commanded velocity: rows differ by command * dt
+    dt = MotionParams().dt
+    step = np.diff(tr.robots, axis=0)
+    assert np.allclose(step, tr.command[:-1, None, :] * dt, atol=1e-9)
+
+
+def test_the_thesis_timing_slips_and_the_loop_sees_the_slipped_pose() -> None:
+    tr, rep, goal = _leg(10.0, length=1.0)
+    # 0 -> 10 m/s in one step: the robots run from under the lagging object; it falls
+    assert not tr.success
+    assert tr.failure_record is not None and tr.failure_record.kind == "object_fell"
+    assert rep.verdict == "fell" and rep.fell_at is not None
+    # after the first step the object lags the formation by more than 1 cm
+    assert rep.slip[1] > 0.01
+    # what the rigid model assumes and what the controller measured part ways
+    assert np.linalg.norm(rep.assumed[-1] - rep.measured[-1]) > 0.5
+    assert np.array_equal(tr.centroid, rep.measured)
+    # the object accelerated at most at mu g (Coulomb), so it covered <= mu g t^2 / 2
+    t = tr.t[-1] - tr.t[0]
+    moved = np.linalg.norm(rep.measured[-1] - rep.measured[0])
+    assert moved <= 0.5 * MU_G * t**2 * 1.05
+
+
+def test_a_co_simulated_reconfiguration_slides_the_mover_and_keeps_the_object() -> None:
+    five = np.vstack([FOUR, [[1.0, 0.75]]])
+    world = CoSimulation()
+    res = reconfigure(
+        RECT,
+        five,
+        [1],
+        targets=[[1.6, 0.3], [1.6, 1.2], [0.4, 1.2], [0.9, 0.45]],
+        motion=MotionParams(),
+        physics=world,
+    )
+    rep = world.report()
+    assert res.success
+    labels = [s["stage"] for s in rep.stage_rows()]
+    assert labels and all(lab.startswith("reposition robot") for lab in labels)
+    # the object rests on the supports while a robot slides under it without friction
+    assert rep.max_slip < 1e-3 and rep.max_tilt < 0.1 and rep.verdict == "holds"
+    # the last move's mover slid (a frictionless, normal-only contact); supports kept mu
+    last = max(res.moves, key=lambda k: res.moves[k].t_end)
+    condim = world.scene.model.geom_condim[world.scene.top_geoms]
+    assert condim[world.robot_ids.index(last)] == 1
+    assert condim[world.robot_ids.index(2)] == 3
+    # the world's robots are where the kinematic record has them
+    for k, move in res.moves.items():
+        assert np.allclose(world.q[world.robot_ids.index(k)], move.path[-1], atol=1e-9)
+
+
+def test_bad_input_is_named() -> None:
+    with pytest.raises(InvalidInputError, match="physics must be 'none', 'mujoco'"):
+        co_simulation("bullet")
+    world = CoSimulation()
+    world.start(RECT, FOUR)
+    with pytest.raises(InvalidInputError, match="from where the co-simulated world has them"):
+        transport(RECT, FOUR + 0.01, RECT.centroid + [0.5, 0], physics=world)
+    with pytest.raises(InvalidInputError, match=r"robots \[9\] are not in the co-simulated"):
+        transport(RECT, FOUR, RECT.centroid + [0.5, 0], robot_ids=[1, 2, 3, 9], physics=world)
+
+
+def test_without_mujoco_nothing_runs(monkeypatch, tmp_path) -> None:
+    from mrs_convex.cli import main
+    from mrs_convex.scenario import load_scenario, run_scenario
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` raises ImportError
+    sc = load_scenario("examples/transport.toml")
+    with pytest.raises(DependencyError, match=r'pip install "mrs_convex\[physics\]"'):
+        run_scenario(sc, physics="mujoco")
+    out = tmp_path / "run"
+    code = main(["simulate", "examples/transport.toml", "--out", str(out), "--physics", "mujoco"])
+    assert code == 2 and not out.exists()
+
+
+def test_cli_simulate_physics_mujoco_logs_the_verdict(tmp_path, capsys) -> None:
+    from mrs_convex.cli import main
+
+    out = tmp_path / "run"
+    args = ["simulate", "examples/transport.toml", "--out", str(out), "--no-progress"]
+    code = main([*args, "--physics", "mujoco", "--safety", "off"])
+    log = json.loads((out / "log.json").read_text())
+    text = (out / "summary.txt").read_text()
+    # the thesis's timing (instant 0 -> v_max) drops the slab: the run fails, says why
+    assert code == 1
+    assert log["physics"]["mode"] == "mujoco" and log["physics"]["verdict"] == "fell"
+    assert log["result"]["failure_record"]["kind"] == "object_fell"
+    assert len(log["physics"]["slip"]) == len(log["result"]["t"])
+    assert "co-simulated in MuJoCo" in text and "fell" in text
+    # the default is the kinematic model
+    code = main([*args, "--safety", "off", "--force"])
+    assert json.loads((out / "log.json").read_text())["physics"] is None
