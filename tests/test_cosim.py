@@ -22,7 +22,7 @@ from mrs_convex.transport import transport
 
 pytest.importorskip("mujoco")
 
-from mrs_convex.physics.cosim import CoSimulation, co_simulation  # noqa: E402
+from mrs_convex.physics.cosim import CoSimulation, co_simulation
 
 RECT = ConvexPolygon(np.array([[0, 0], [2, 0], [2, 1.5], [0, 1.5]], dtype=float))
 FOUR = np.array([[0.4, 0.3], [1.6, 0.3], [1.6, 1.2], [0.4, 1.2]])
@@ -32,7 +32,7 @@ MU_G = 0.5 * 9.81
 def _leg(v_max: float, length: float = 0.5):
     world = CoSimulation()
     iapf = dataclasses.replace(IAPFParams.transport(), v_max=v_max)
-    goal = RECT.centroid + [length, 0.0]
+    goal = RECT.centroid + np.array([length, 0.0])
     tr = transport(RECT, FOUR, goal, iapf=iapf, physics=world)
     return tr, world.report(), goal
 
@@ -55,7 +55,7 @@ def test_a_smooth_leg_reaches_the_goal_with_the_measured_pose() -> None:
 
 
 def test_the_thesis_timing_slips_and_the_loop_sees_the_slipped_pose() -> None:
-    tr, rep, goal = _leg(10.0, length=1.0)
+    tr, rep, _ = _leg(10.0, length=1.0)
     # 0 -> 10 m/s in one step: the robots run from under the lagging object; it falls
     assert not tr.success
     assert tr.failure_record is not None and tr.failure_record.kind == "object_fell"
@@ -104,9 +104,11 @@ def test_bad_input_is_named() -> None:
     world = CoSimulation()
     world.start(RECT, FOUR)
     with pytest.raises(InvalidInputError, match="from where the co-simulated world has them"):
-        transport(RECT, FOUR + 0.01, RECT.centroid + [0.5, 0], physics=world)
+        transport(RECT, FOUR + 0.01, RECT.centroid + np.array([0.5, 0.0]), physics=world)
     with pytest.raises(InvalidInputError, match=r"robots \[9\] are not in the co-simulated"):
-        transport(RECT, FOUR, RECT.centroid + [0.5, 0], robot_ids=[1, 2, 3, 9], physics=world)
+        transport(
+            RECT, FOUR, RECT.centroid + np.array([0.5, 0.0]), robot_ids=[1, 2, 3, 9], physics=world
+        )
 
 
 def test_without_mujoco_nothing_runs(monkeypatch, tmp_path) -> None:
