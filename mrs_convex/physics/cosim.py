@@ -173,6 +173,7 @@ class CoSimulation:
         self._cos_fall = math.cos(math.radians(self.thresholds.fall_tilt))
         self.fallen = False
         self.fall_margin = math.inf
+        self._last: tuple[FloatArray, float] | None = None  # (c_o, yaw) of the last record
 
     # -- building -----------------------------------------------------------------------
     @property
@@ -227,6 +228,7 @@ class CoSimulation:
     def _record(self, t: float, assumed: FloatArray, expected: NDArray[np.bool_]) -> None:
         assert self.scene is not None
         c, yaw, tilt, drop = self._pose()
+        self._last = (c, yaw)
         gap, inside = self.scene.support_gaps()
         th = self.thresholds
         lost = int(np.sum(expected & ((gap > th.contact_tol) | ~inside)))
@@ -249,9 +251,12 @@ class CoSimulation:
         )
 
     def measured_state(self, rows: NDArray[np.intp]) -> State:
-        """The robots ``rows`` as the world has them and the object's measured c_o, yaw."""
-        c, yaw, _, _ = self._pose()
-        return State(self.q[rows].copy(), c, yaw)
+        """The robots ``rows`` as the world has them and the object's measured c_o, yaw.
+
+        The pose is the one recorded after the engine's last step (nothing moved since).
+        """
+        c, yaw = self._pose()[:2] if self._last is None else self._last
+        return State(self.q[rows].copy(), c.copy(), yaw)
 
     def _step(self, q_to: FloatArray, state: NDArray[np.int8], dt: float) -> None:
         assert self.scene is not None

@@ -430,8 +430,8 @@ class SlabScene:
         mass = np.repeat(self._mass, 3)
         z = self._heights(np.asarray(state, dtype=np.int8))
         zero = np.zeros(self.n)
-        p0 = np.c_[q_from, z].ravel()
-        p1 = np.c_[q_to, z].ravel()
+        p0 = np.column_stack((q_from, z)).ravel()  # = np.c_[q_from, z], without its overhead
+        p1 = np.column_stack((q_to, z)).ravel()
         if v_from is None or v_to is None:
             m0 = m1 = p1 - p0
         else:
@@ -491,7 +491,7 @@ class SlabScene:
         """
         pos, rot = self.object_pose()
         q = self.robot_positions()
-        centres = np.c_[q[:, :2], self.settings.top_height - self.r + q[:, 2]]
+        centres = np.column_stack((q[:, :2], self.settings.top_height - self.r + q[:, 2]))
         rel = centres - pos
         local = rel @ rot  # coordinates in the object's frame (R^T (p - o))
         gap = -local[:, 2] - self.r
