@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any
 
@@ -663,6 +663,7 @@ def run_mission(
         ),
         robot_radius=formation.r,
         max_time=max_time,
+        physics=world,
     )
     run.margins.measure(team.polygon, team.q, obs)
     record = run.execute()
@@ -779,6 +780,7 @@ class _MissionRun:
     transport: Callable[..., Any]  # transport.transport with the mission's parameters
     robot_radius: float
     max_time: float | None
+    physics: Any = None  # physics.cosim.CoSimulation of a co-simulated mission
     margins: _Margins = field(default_factory=lambda: _Margins())
     reached_last: bool = False
 
@@ -821,6 +823,12 @@ class _MissionRun:
                 stage=f"fault at {where}",
             )
         self.notify(f"reconfiguration at {where}: robots {newly} failed")
+        slipped = self._slipped("reconfiguration", where)
+        if slipped is not None:
+            self._fault_events(newly)
+            team.bury(newly, self.robot_radius)
+            team.keep(survivors)
+            return slipped
         try:
             res = self.reconfigure(
                 team.polygon,
@@ -860,6 +868,17 @@ class _MissionRun:
             )
         return None
 
+    def _slipped(self, stage: str, where: str | None = None) -> Failure | None:
+        """Co-simulated: can the next stage start from the measured object (or ``None``)."""
+        if self.physics is None:
+            return None
+        team = self.team
+        why = self.physics.check_start(team.polygon, team.q, team.ids, team.t)
+        if why is None:
+            return None
+        label = stage if where is None else f"{stage} at {where}"
+        return replace(why, stage=label)
+
     def apply_time_faults(self, leg: int) -> Failure | None:
         """Faults whose time has come (a time inside a stage acts when it ends)."""
         while self.pending_time and float(self.pending_time[0].at_time) <= self.team.t + 1e-12:  # type: ignore[arg-type]
@@ -890,6 +909,9 @@ class _MissionRun:
             if max_time is not None:
                 t_stop = max_time if t_stop is None else min(t_stop, max_time)
             self.notify(name)
+            slipped = self._slipped(name)
+            if slipped is not None:
+                return slipped
             tr = self.transport(
                 team.polygon,
                 team.q,

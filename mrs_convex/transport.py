@@ -511,8 +511,12 @@ class TransportResult:
         return float(self.t[-1] - self.t[0])
 
     def polygon_at(self, k: int) -> ConvexPolygon:
-        """The object at step ``k`` (it translates with the robots)."""
-        return self.polygon0.translated(self.centroid[k] - self.centroid[0])
+        """The object at step ``k``: the start polygon translated to centroid ``k``.
+
+        (Kinematic: ``centroid[0]`` is ``polygon0``'s centroid; co-simulated, the
+        centroid is the measured one and the polygon is where the engine has it.)
+        """
+        return self.polygon0.translated(self.centroid[k] - self.polygon0.centroid)
 
     def events_of(self, kind: str) -> list[Event]:
         """The events of one kind, in order."""

@@ -141,3 +141,58 @@ def test_cli_simulate_physics_mujoco_logs_the_verdict(tmp_path, capsys) -> None:
     # the default is the kinematic model
     code = main([*args, "--safety", "off", "--force"])
     assert json.loads((out / "log.json").read_text())["physics"] is None
+
+
+PENTAGON = ConvexPolygon(
+    np.array([[-3.0, -2.0], [3.0, -2.4], [3.6, 1.2], [0.0, 3.0], [-3.4, 1.6]], dtype=float)
+)
+
+
+def _mission(margin: float, physics: object = "mujoco"):
+    from mrs_convex.mission import Fault, run_mission
+    from mrs_convex.params import FormationParams
+
+    return run_mission(
+        PENTAGON,
+        [[0.0, 0.0], [0.4, 0.0]],
+        n_robots=5,
+        faults=[Fault(robots=(2,), at_time=0.4)],
+        formation=FormationParams(margin=margin),
+        transport_params=dataclasses.replace(IAPFParams.transport(), v_max=0.2),
+        physics=physics,
+    )
+
+
+def test_a_co_simulated_mission_carries_the_world_through_its_stages() -> None:
+    world = CoSimulation()
+    res = _mission(0.2, world)
+    rep = res.physics
+    assert res.success and rep.verdict == "holds"
+    kinds = [s.kind for s in res.stages]
+    assert kinds == ["formation", "transport", "reconfiguration", "transport"]
+    labels = [row["stage"] for row in rep.stage_rows()]
+    assert labels[0] == "transport" and labels[-1] == "transport"
+    assert any(lab.startswith("reposition robot") for lab in labels[1:-1])
+    # the robots stop at the fault (t = 0.4 s) but the object slides on: the kinematic
+    # pause is instant, the engine's object decelerates at mu g and moves ~dv^2/(2 mu g)
+    first_move = rep.stage_rows()[1]
+    assert 0.002 < first_move["max_slip"] < 0.01
+    # the failed robot 2 is lowered once the transport resumes (out of contact)
+    assert res.stages[-1].result.robot_ids == (1, 3, 4, 5)
+    z = world.scene.robot_positions()[:, 2]
+    assert z[1] == pytest.approx(-rep.settings.lower_depth, abs=1e-6)
+    assert np.allclose(z[[0, 2, 3, 4]], 0.0, atol=1e-6)
+    # the mission's final c_o is the measured one
+    last = res.stages[-1].result
+    assert np.allclose(res.final_polygon.centroid, last.centroid[-1])
+    assert np.allclose(rep.measured[-1], last.centroid[-1])
+
+
+def test_a_formation_on_the_boundary_loses_a_robot_to_the_slip() -> None:
+    # Eq. 2.8 spots (margin 0) lie on the boundary: 4 mm of slip leaves one outside the
+    # measured object, and the reconfiguration cannot start -- reported, not raised
+    res = _mission(0.0)
+    assert not res.success
+    assert res.failure_record is not None and res.failure_record.kind == "left_object"
+    assert "outside the measured object" in res.failure_record.message
+    assert res.failure_record.stage.startswith("reconfiguration at t = 0.400 s")

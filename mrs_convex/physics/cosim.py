@@ -60,9 +60,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..events import RobotId
+from ..events import Failure, RobotId
 from ..exceptions import InvalidInputError, MrsConvexError
-from ..geometry import ConvexPolygon, as_points
+from ..geometry import ConvexPolygon, as_points, hull_margin
 from ..params import DynamicsParams
 from ..sim.loop import State
 from ..sim.monitors import Monitor
@@ -295,6 +295,44 @@ class CoSimulation:
         rows = self._rows_of(robot_ids, q)
         name = label or f"reposition robot {list(robot_ids)[row]}"
         return MoverSource(self, rows, int(row), float(t0), name)
+
+    def check_start(
+        self, polygon: ConvexPolygon, positions: ArrayLike, robot_ids: Sequence[int], t: float
+    ) -> Failure | None:
+        """Whether a stage can start from the measured object: a failure record, or ``None``.
+
+        The rigid model keeps the formation fixed under the object; in the engine the
+        object slips against the robots, so the next stage may find a robot no longer
+        under the (measured) object -- e.g. a robot of an Eq. 2.8 formation on the
+        boundary after a few millimetres of slip -- or c_o outside the supports' hull.
+        The kinematic stages reject such a start as bad input; a co-simulated run
+        reports it as what happened: failure ``"left_object"`` or ``"tipped"``.
+        """
+        q = as_points(positions, "positions", allow_empty=False)
+        ids = list(robot_ids)
+        d = np.min(polygon.signed_distances(q), axis=1)
+        if np.any(d < -1e-9):
+            i = int(np.argmin(d))
+            return Failure(
+                "left_object",
+                t,
+                ids[i],
+                (),
+                f"co-simulated: the object slipped against the formation; robot {ids[i]} "
+                f"is {-d[i] * 1000:.1f} mm outside the measured object, so the next stage "
+                "cannot start",
+            )
+        depth = hull_margin(polygon.centroid, q)
+        if depth < -1e-9:
+            return Failure(
+                "tipped",
+                t,
+                None,
+                (),
+                f"co-simulated: the measured c_o is {-depth * 1000:.1f} mm outside the "
+                "supports' hull, so the next stage cannot start",
+            )
+        return None
 
     def monitors(self) -> tuple[Monitor, ...]:
         """The monitors a co-simulated stage adds: :class:`FallMonitor`."""
