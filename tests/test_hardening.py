@@ -530,8 +530,8 @@ def test_scenario_from_dict(mutations):
     for path, action, value in mutations:
         try:
             doc = _mutate(doc, path, action, value)
-        except (KeyError, IndexError, TypeError):
-            continue  # an earlier mutation removed or replaced the parent
+        except (KeyError, IndexError, TypeError, ValueError):
+            continue  # an earlier mutation removed or replaced the parent (or made it an array)
     try:
         sc = Scenario.from_dict(doc)
     except ScenarioError as exc:
