@@ -72,7 +72,7 @@ def test_the_thesis_timing_slips_and_the_loop_sees_the_slipped_pose() -> None:
 
 
 def test_a_co_simulated_reconfiguration_slides_the_mover_and_keeps_the_object() -> None:
-    five = np.vstack([FOUR, [[1.0, 0.75]]])
+    five = np.vstack([FOUR, [[1.1, 0.8]]])  # not on c_o itself
     world = CoSimulation()
     res = reconfigure(
         RECT,
