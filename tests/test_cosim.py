@@ -148,7 +148,7 @@ PENTAGON = ConvexPolygon(
 )
 
 
-def _mission(margin: float, physics: object = "mujoco"):
+def _mission(margin: float, physics: object = "mujoco", **kwargs: object):
     from mrs_convex.mission import Fault, run_mission
     from mrs_convex.params import FormationParams
 
@@ -160,6 +160,7 @@ def _mission(margin: float, physics: object = "mujoco"):
         formation=FormationParams(margin=margin),
         transport_params=dataclasses.replace(IAPFParams.transport(), v_max=0.2),
         physics=physics,
+        **kwargs,
     )
 
 
@@ -173,10 +174,10 @@ def test_a_co_simulated_mission_carries_the_world_through_its_stages() -> None:
     labels = [row["stage"] for row in rep.stage_rows()]
     assert labels[0] == "transport" and labels[-1] == "transport"
     assert any(lab.startswith("reposition robot") for lab in labels[1:-1])
-    # the robots stop at the fault (t = 0.4 s) but the object slides on: the kinematic
-    # pause is instant, the engine's object decelerates at mu g and moves ~dv^2/(2 mu g)
+    # the package's default (dynamic) leg brakes to rest before it pauses at the fault:
+    # the object does not slide on into the first repositioning move
     first_move = rep.stage_rows()[1]
-    assert 0.002 < first_move["max_slip"] < 0.01
+    assert first_move["max_slip"] < 5e-4
     # the failed robot 2 is lowered once the transport resumes (out of contact)
     assert res.stages[-1].result.robot_ids == (1, 3, 4, 5)
     z = world.scene.robot_positions()[:, 2]
@@ -196,3 +197,11 @@ def test_a_formation_on_the_boundary_loses_a_robot_to_the_slip() -> None:
     assert res.failure_record is not None and res.failure_record.kind == "left_object"
     assert "outside the measured object" in res.failure_record.message
     assert res.failure_record.stage.startswith("reconfiguration at t = 0.400 s")
+
+
+def test_the_kinematic_pause_lets_the_object_slide_on() -> None:
+    # thesis mode: the robots stop at the fault (t = 0.4 s) at once, the engine's object
+    # decelerates at mu g and slides on ~dv^2 / (2 mu g) (v = 0.2 m/s: 4 mm)
+    res = _mission(0.2, CoSimulation(), safety=None, dynamics=None)
+    first_move = res.physics.stage_rows()[1]
+    assert 0.002 < first_move["max_slip"] < 0.01
