@@ -47,6 +47,7 @@ __all__ = [
     "BalanceDecision",
     "QueuePlan",
     "RepositionQueue",
+    "monotone_chain",
     "plan_order",
     "reposition_feasible",
     "split_line_sign",
@@ -80,18 +81,13 @@ def split_line_sign(point: ArrayLike, prev: ArrayLike, nxt: ArrayLike) -> float:
     return float((yn - yp) * x + (xp - xn) * y + (xn * yp - xp * yn))
 
 
-def support_margin(point: ArrayLike, supports: ArrayLike) -> float:
-    """Depth of ``point`` (c_o) in the convex hull of ``supports``: the balance margin, m.
+def monotone_chain(pts: Sequence[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Convex hull of sorted, distinct ``(x, y)`` float pairs, counter-clockwise.
 
-    The same quantity as :func:`geometry.hull_margin` (positive: distance to the hull
-    boundary from inside; negative: minus the distance to the hull), computed with plain
-    floats for the per-step check of the repositioning loop (a handful of points, called
-    thousands of times). Degenerate hulls fall back to :func:`geometry.hull_margin`.
+    Andrew's monotone chain on plain floats (collinear points dropped): the per-step
+    hulls of :func:`support_margin` and the balance monitor have a handful of points, where
+    this is several times faster than :func:`geometry.convex_hull` on arrays.
     """
-    c = as_point(point, "point")
-    pts = sorted({(float(x), float(y)) for x, y in as_points(supports, "supports")})
-    if len(pts) < 3:
-        return hull_margin(c, supports)
 
     def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
@@ -106,7 +102,23 @@ def support_margin(point: ArrayLike, supports: ArrayLike) -> float:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
             upper.pop()
         upper.append(p)
-    hull = lower[:-1] + upper[:-1]
+    return lower[:-1] + upper[:-1]
+
+
+def support_margin(point: ArrayLike, supports: ArrayLike) -> float:
+    """Depth of ``point`` (c_o) in the convex hull of ``supports``: the balance margin, m.
+
+    The same quantity as :func:`geometry.hull_margin` (positive: distance to the hull
+    boundary from inside; negative: minus the distance to the hull), computed with plain
+    floats for the per-step check of the repositioning loop (a handful of points, called
+    thousands of times). Degenerate hulls fall back to :func:`geometry.hull_margin`.
+    """
+    c = as_point(point, "point")
+    pts = sorted({(float(x), float(y)) for x, y in as_points(supports, "supports")})
+    if len(pts) < 3:
+        return hull_margin(c, supports)
+
+    hull = monotone_chain(pts)
     if len(hull) < 3:
         return hull_margin(c, supports)
     cx, cy = float(c[0]), float(c[1])

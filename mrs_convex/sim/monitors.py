@@ -37,7 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..balance import support_margin
+from ..balance import monotone_chain, support_margin
 from ..events import RobotId
 from ..exceptions import InvalidInputError
 from ..geometry import ConvexPolygon, as_points
@@ -362,7 +362,7 @@ class _FixedHull:
         pts = sorted({(float(x), float(y)) for x, y in supports})
         if len(pts) < 3:
             return None
-        hull = _monotone_chain(pts)
+        hull = monotone_chain(pts)
         return cls(hull, c) if len(hull) >= 3 else None
 
     def depth_with(self, qx: float, qy: float) -> float:
@@ -389,25 +389,6 @@ class _FixedHull:
         outside = [self.outside[i] for i in range(k) if not seen[i]]
         outside += [_edge_outside(a, q, self.c), _edge_outside(q, b, self.c)]
         return _depth(inside, outside)
-
-
-def _monotone_chain(pts: list[tuple[float, float]]) -> list[tuple[float, float]]:
-    """Andrew's monotone chain (as in ``balance.support_margin``), counter-clockwise."""
-
-    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[tuple[float, float]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0.0:
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, float]] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
-            upper.pop()
-        upper.append(p)
-    return lower[:-1] + upper[:-1]
 
 
 def _edge_inside(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
