@@ -1375,7 +1375,9 @@ def _waypoints(
         assert pc.theta0 is not None and pc.disc is not None
         r = pc.radius
         row = label_row[pc.disc]
-        if r - float(geo.hard[row]) < 2 * sagitta:
+        # (r - hard) is the disc's clearance, r = hard + clear unless relaxed; the
+        # rounding of (hard + clear) - hard must not make a full disc look relaxed
+        if r - float(geo.hard[row]) < 2 * sagitta - 1e-12 * max(1.0, r):
             # a relaxed disc (s or g inside its clearance band): too little room for
             # inscribed chords; circumscribe instead (chords tangent to the circle)
             outer = _circumscribed(pc, r, sagitta, max_step, geo, space, row)

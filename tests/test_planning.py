@@ -369,8 +369,12 @@ def test_random_instances_against_the_grid(inst):
     assert plan.status in ("path", "no_path")  # never "failed" on random instances
     inflated = _inflated(space, CLEAR)
     if plan.status == "path":
-        # the chords between temporary targets clear every true disc and stay inside
-        assert chain_clearance(space, s, plan.waypoints) >= 0.5 * CLEAR - 1e-9
+        # the chords between temporary targets clear every true disc by clearance -
+        # sagitta and stay inside (the boundary clearance is 0 here: chords may touch it)
+        discs = FreeSpace(space.centres, space.radii, space.labels, np.zeros((0, 2)), np.zeros(0))
+        assert chain_clearance(discs, s, plan.waypoints) >= 0.5 * CLEAR - 1e-9
+        if space.bounded:
+            assert space.bound_clearance(plan.waypoints).min() >= -1e-9
         # the geometric path lies in the inflated free space
         for pc in plan.pieces:
             if pc.kind == "segment":
@@ -498,3 +502,15 @@ def test_transport_goal_enclosed_in_cspace_and_plans_are_json():
     for p in (plan, plan_robot_escape(TRAP, TARGET, OBJECT, OBS, LABELS, rho_c=RHO_C)):
         back = json.loads(json.dumps(p.as_dict()))
         assert back["status"] == p.status and len(back["waypoints"]) == len(p.waypoints)
+
+
+def test_full_clearance_disc_gets_inscribed_chords_despite_rounding():
+    # (0.2 + 0.02) - 0.2 == 0.01999999999999999 < 0.02: the full-clearance disc once looked
+    # relaxed and got circumscribed chords, whose vertices stand outside the inflated
+    # circle and so may cut into a neighbour's clearance (found by the grid test above)
+    disc = np.array([[0.0, 0.0]]), np.array([0.2]), ("D0",)
+    space = FreeSpace(*disc, np.zeros((0, 2)), np.zeros(0))
+    plan = plan_path(space, np.array([-1.0, 0.0]), np.array([1.0, 0.0]), PARAMS)
+    assert plan.status == "path" and len(plan.waypoints) >= 3
+    on_arc = np.linalg.norm(plan.waypoints[:-1], axis=1)
+    np.testing.assert_allclose(on_arc, 0.2 + CLEAR, atol=1e-12)
