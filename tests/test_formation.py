@@ -132,9 +132,15 @@ def test_starts_are_deterministic_and_labelled() -> None:
     assert any(lbl.startswith("shape") for lbl, _ in a)
 
 
-@pytest.mark.parametrize("n", [0, 1, 2])
+@pytest.mark.parametrize("n", [1, 2])
 def test_fewer_than_three_robots_is_infeasible(n: int) -> None:
     with pytest.raises(InfeasibleError, match=rf"n_robots = {n}.*d_r = 0.6.*area 16"):
+        solve_formation(SQUARE, n)
+
+
+@pytest.mark.parametrize("n", [0, -3])
+def test_no_robots_is_bad_input(n: int) -> None:
+    with pytest.raises(InvalidInputError, match=rf"n_robots must be a positive integer, got {n}"):
         solve_formation(SQUARE, n)
 
 

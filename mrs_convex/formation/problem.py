@@ -219,9 +219,10 @@ class FormationProblem:
         Raises
         ------
         InvalidInputError
-            Bad polygon, robot count type, faulty-array shape or params type.
+            Bad polygon, robot count type or a count below 1, faulty-array shape or
+            params type.
         InfeasibleError
-            Fewer than 3 robots; the margin leaves no room; more robots than the packing
+            1 or 2 robots; the margin leaves no room; more robots than the packing
             bound (:func:`packing_bound`) admits at d_r; faulty robots leave no room for
             the centroid constraint.
         """
@@ -238,6 +239,8 @@ class FormationProblem:
             )
         f = np.zeros((0, 2)) if faulty is None else as_points(faulty, "faulty")
         size = _size_text(polygon)
+        if n < 1:
+            raise InvalidInputError(f"n_robots must be a positive integer, got {n}")
         if n < 3:
             raise InfeasibleError(
                 f"n_robots = {n}: at least 3 robots are needed to balance the object "
