@@ -505,6 +505,10 @@ def balance_halfplanes(
         return None
     d = c - s  # directions from the supports through c
     dn = np.linalg.norm(d, axis=1)
+    if np.min(dn) <= 1e-12:
+        # c on a support point (hull_margin rounded a hair below 0): c stays in
+        # conv(S + {p}) wherever the mover goes, as in the branch above
+        return None
     u = d / dn[:, None]  # dn > 0: c outside conv(S) is no support point
     # c is outside conv(S), so every u lies in an open half-plane and their mean
     # direction lies inside the cone: angles about it do not wrap.
