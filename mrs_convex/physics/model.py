@@ -29,7 +29,10 @@ The robots
 
     and the contact forces of the object move a 1,000 kg robot by only F dt^2 / m (about
     5e-8 m per step for 200 N): the robots follow the commanded motion, whatever the
-    object does, and drag it through friction.
+    object does, and drag it through friction. The servo is the model's own actuators
+    (one affine ``general`` actuator per joint, gain kp = m / dt^2, bias -kp x - kv v
+    with kv = m / dt, set point ``ctrl`` = x* + g dt^2 on z), so a step is one
+    ``mj_step`` with no force computed in Python (:meth:`SlabScene.drive`).
 Robot states (:mod:`mrs_convex.physics.record`)
     SUPPORT: the top is at ``top_height`` with friction μ. SLIDE: at ``top_height``,
     frictionless (the contact has ``condim = 1``: a normal force only). LOWERED: the top
@@ -72,6 +75,7 @@ __all__ = [
     "INSTALL_HINT",
     "PhysicsSettings",
     "SlabScene",
+    "quat_to_mat",
     "require_mujoco",
     "slab_inertia",
 ]
@@ -237,6 +241,23 @@ def slab_inertia(polygon: ConvexPolygon, mass: float, thickness: float) -> Float
     )
 
 
+def quat_to_mat(quat: ArrayLike) -> FloatArray:
+    """Rotation matrices of unit quaternions (w, x, y, z): (..., 4) -> (..., 3, 3)."""
+    q = np.asarray(quat, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty((*q.shape[:-1], 3, 3))
+    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 1] = 2 * (x * y - w * z)
+    out[..., 0, 2] = 2 * (x * z + w * y)
+    out[..., 1, 0] = 2 * (x * y + w * z)
+    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 2] = 2 * (y * z - w * x)
+    out[..., 2, 0] = 2 * (x * z - w * y)
+    out[..., 2, 1] = 2 * (y * z + w * x)
+    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
+
+
 def _num(x: float) -> str:
     return f"{float(x):.12g}"
 
@@ -272,8 +293,19 @@ def _mjcf(
             f'      <geom name="top{i}" type="sphere" size="{_num(r)}" '
             f'pos="0 0 {_num(cfg.top_height - r)}" contype="1" conaffinity="0" priority="1" '
             f'condim="3" friction="{_num(dyn.mu)} 0 0" solref="{solref}" mass="0"/>\n'
+            f'      <site name="touch{i}" type="sphere" size="{_num(r + 0.002)}" '
+            f'pos="0 0 {_num(cfg.top_height - r)}"/>\n'
             "    </body>"
         )
+    kp = _num(cfg.robot_mass / cfg.timestep**2)
+    kv = _num(cfg.robot_mass / cfg.timestep)
+    servos = "".join(
+        f'    <general name="robot{i}_{axis}" joint="robot{i}_{axis}" gainprm="{kp}" '
+        f'biastype="affine" biasprm="0 -{kp} -{kv}"/>\n'
+        for i in range(n)
+        for axis in "xyz"
+    )
+    touch = "".join(f'    <touch name="touch{i}" site="touch{i}"/>\n' for i in range(n))
     return (
         '<mujoco model="mrs_convex slab">\n'
         f'  <option timestep="{_num(cfg.timestep)}" cone="{cfg.cone}" '
@@ -287,7 +319,9 @@ def _mjcf(
         f'fullinertia="{full}"/>\n'
         f'      <geom name="slab" type="mesh" mesh="slab" contype="0" conaffinity="1" '
         f'friction="{_num(dyn.mu)} 0 0" solref="{solref}" mass="0"/>\n'
-        "    </body>\n" + "\n".join(robots) + "\n  </worldbody>\n</mujoco>\n"
+        "    </body>\n" + "\n".join(robots) + "\n  </worldbody>\n"
+        f"  <actuator>\n{servos}  </actuator>\n"
+        f"  <sensor>\n{touch}  </sensor>\n</mujoco>\n"
     )
 
 
@@ -401,6 +435,102 @@ class SlabScene:
             self.advance(q, q, s, steps)
 
     # -- stepping ---------------------------------------------------------------------
+    def servo_targets(
+        self,
+        q_from: FloatArray,
+        q_to: FloatArray,
+        state: ArrayLike,
+        steps: ArrayLike,
+        *,
+        v_from: FloatArray | None = None,
+        v_to: FloatArray | None = None,
+        durations: ArrayLike | None = None,
+    ) -> FloatArray:
+        """The servo's set points (the ``ctrl`` rows) of K consecutive intervals, vectorised.
+
+        Interval k moves the robots from ``q_from[k]`` to ``q_to[k]`` ((K, n, 2) or
+        (n, 2) for one interval) in ``steps[k]`` physics steps, in the robot state
+        ``state`` (n,) (which sets the tops' heights). Without velocities the path is
+        linear (a constant velocity over the interval, as the kinematic model
+        integrates it). With node velocities ``v_from``, ``v_to`` (same shape as the
+        positions) and the intervals' ``durations`` T it is the cubic Hermite segment
+
+            p(s) = h00(s) q0 + h10(s) T v0 + h01(s) q1 + h11(s) T v1,   s = j / steps,
+            h00 = 2s^3 - 3s^2 + 1, h10 = s^3 - 2s^2 + s, h01 = -2s^3 + 3s^2, h11 = s^3 - s^2,
+
+        which passes through both samples with the given velocities (at s = 1 exactly
+        ``q1``). The z set points carry the servo's weight term g dt^2 (module
+        docstring). Returns (sum(steps), 3 n): row j is the set point of physics step j.
+        """
+        q0 = np.asarray(q_from, dtype=float).reshape(-1, self.n, 2)
+        q1 = np.asarray(q_to, dtype=float).reshape(q0.shape)
+        K = q0.shape[0]
+        st = np.broadcast_to(np.asarray(steps, dtype=np.int64).reshape(-1), (K,))
+        if np.any(st < 1):
+            raise InvalidInputError(f"every interval needs >= 1 physics step, got {st.tolist()}")
+        z = np.broadcast_to(self._heights(np.asarray(state, dtype=np.int8)), (K, self.n))
+        p0 = np.concatenate((q0, z[..., None]), axis=2).reshape(K, 3 * self.n)
+        p1 = np.concatenate((q1, z[..., None]), axis=2).reshape(K, 3 * self.n)
+        if v_from is None or v_to is None:
+            m0 = m1 = p1 - p0
+        else:
+            dt = self.settings.timestep
+            span = (
+                st * dt
+                if durations is None
+                else np.broadcast_to(np.asarray(durations, dtype=float).reshape(-1), (K,))
+            )
+            zero = np.zeros((K, self.n, 1))
+            vel0 = np.asarray(v_from, dtype=float).reshape(K, self.n, 2)
+            vel1 = np.asarray(v_to, dtype=float).reshape(K, self.n, 2)
+            m0 = (np.concatenate((vel0, zero), axis=2) * span[:, None, None]).reshape(K, -1)
+            m1 = (np.concatenate((vel1, zero), axis=2) * span[:, None, None]).reshape(K, -1)
+        idx = np.repeat(np.arange(K), st)
+        first = np.repeat(np.cumsum(st) - st, st)
+        s1 = ((np.arange(idx.size) - first + 1) / st[idx])[:, None]
+        s2, s3 = s1 * s1, s1 * s1 * s1
+        target = (
+            (2 * s3 - 3 * s2 + 1) * p0[idx]
+            + (s3 - 2 * s2 + s1) * m0[idx]
+            + (-2 * s3 + 3 * s2) * p1[idx]
+            + (s3 - s2) * m1[idx]
+        )
+        target[:, 2::3] += GRAVITY * self.settings.timestep**2
+        return target
+
+    def drive(
+        self,
+        targets: FloatArray,
+        marks: ArrayLike | None = None,
+        on_mark: Any = None,
+    ) -> int:
+        """Step the engine once per row of ``targets`` (the servo's set points).
+
+        ``marks`` are step counts (increasing, 1-based) after which ``on_mark(i)`` is
+        called with the mark's index; if it returns True the drive stops there.
+        Returns the number of physics steps taken.
+        """
+        mj, m, d = self._mj, self.model, self.data
+        step = mj.mj_step
+        ctrl = d.ctrl
+        rows = np.ascontiguousarray(targets, dtype=float)
+        if marks is None or on_mark is None:
+            for row in rows:
+                ctrl[:] = row
+                step(m, d)
+            self.steps += rows.shape[0]
+            return rows.shape[0]
+        j = 0
+        for i_mark, end in enumerate(int(x) for x in np.asarray(marks).reshape(-1)):
+            while j < end:
+                ctrl[:] = rows[j]
+                step(m, d)
+                j += 1
+            if on_mark(i_mark):
+                break
+        self.steps += j
+        return j
+
     def advance(
         self,
         q_from: FloatArray,
@@ -414,65 +544,47 @@ class SlabScene:
     ) -> None:
         """Move the robots from ``q_from`` to ``q_to`` (n, 2) in ``steps`` physics steps.
 
-        Without velocities the path is linear (a constant velocity over the interval, as
-        the kinematic model integrates it). With node velocities ``v_from``, ``v_to``
-        (n, 2) and the interval's ``duration`` T it is the cubic Hermite segment
-
-            p(s) = h00(s) q0 + h10(s) T v0 + h01(s) q1 + h11(s) T v1,   s in [0, 1],
-            h00 = 2s^3 - 3s^2 + 1, h10 = s^3 - 2s^2 + s, h01 = -2s^3 + 3s^2, h11 = s^3 - s^2,
-
-        which passes through both samples with the given velocities. Every physics step
-        the deadbeat servo (module docstring) lands each robot on its target.
+        One interval of :meth:`servo_targets` (linear, or the Hermite segment with node
+        velocities ``v_from``, ``v_to`` over ``duration``), in robot state ``state``;
+        every physics step the deadbeat servo (module docstring) lands each robot on its
+        target.
         """
         self.set_state(state)
-        mj, m, d = self._mj, self.model, self.data
-        dt = m.opt.timestep
-        mass = np.repeat(self._mass, 3)
-        z = self._heights(np.asarray(state, dtype=np.int8))
-        zero = np.zeros(self.n)
-        p0 = np.column_stack((q_from, z)).ravel()  # = np.c_[q_from, z], without its overhead
-        p1 = np.column_stack((q_to, z)).ravel()
-        if v_from is None or v_to is None:
-            m0 = m1 = p1 - p0
-        else:
-            span = float(duration) if duration is not None else steps * dt
-            m0 = np.c_[np.asarray(v_from) * span, zero].ravel()
-            m1 = np.c_[np.asarray(v_to) * span, zero].ravel()
-        weight = np.zeros(3 * self.n)
-        weight[2::3] = GRAVITY
-        qs, vs = self._qs, self._vs
-        for j in range(1, steps + 1):
-            s = j / steps
-            s2, s3 = s * s, s * s * s
-            target = (
-                (2 * s3 - 3 * s2 + 1) * p0
-                + (s3 - 2 * s2 + s) * m0
-                + (-2 * s3 + 3 * s2) * p1
-                + (s3 - s2) * m1
-            )
-            f = mass * ((target - d.qpos[qs]) / dt - d.qvel[vs]) / dt + mass * weight
-            d.qfrc_applied[vs] = f
-            mj.mj_step(m, d)
-        self.steps += steps
+        targets = self.servo_targets(
+            q_from,
+            q_to,
+            state,
+            steps,
+            v_from=v_from,
+            v_to=v_to,
+            durations=None if duration is None else [float(duration)],
+        )
+        self.drive(targets)
 
     # -- measurements -----------------------------------------------------------------
     def object_pose(self) -> tuple[FloatArray, FloatArray]:
-        """(3,) position of the object frame's origin (c_o on the bottom face), (3, 3) R."""
-        b = self.object_body
-        return self.data.xpos[b].copy(), self.data.xmat[b].reshape(3, 3).copy()
+        """(3,) position of the object frame's origin (c_o on the bottom face), (3, 3) R.
+
+        From the free joint's ``qpos`` (position, unit quaternion): the pose after the
+        last step. (``data.xpos`` / ``xmat`` are computed at the *start* of a step and
+        lag it by one time step.)
+        """
+        qp = self.data.qpos
+        return qp[0:3].copy(), quat_to_mat(qp[3:7])
+
+    def com_height(self) -> float:
+        """Height of the object's centre of mass above the ground, m (after the last step)."""
+        qp = self.data.qpos
+        x, y = qp[4], qp[5]
+        return float(qp[2] + (1.0 - 2.0 * (x * x + y * y)) * self.dynamics.com_height)
 
     def touching(self) -> NDArray[np.bool_]:
-        """(n,) whether each robot's top is in contact with the object now."""
-        d = self.data
-        out = np.zeros(self.n, dtype=bool)
-        k = d.ncon
-        if k:
-            g1 = np.asarray(d.contact.geom1[:k])
-            g2 = np.asarray(d.contact.geom2[:k])
-            other = np.where(g1 == self.object_geom, g2, np.where(g2 == self.object_geom, g1, -1))
-            rob = self.robot_of_geom[other[other >= 0]]
-            out[rob[rob >= 0]] = True
-        return out
+        """(n,) whether each robot's top presses on the object (as of the last step).
+
+        A ``touch`` sensor per robot (a site around its top): the normal force of the
+        contacts there is > 0. The robots touch nothing but the object.
+        """
+        return self.data.sensordata[: self.n] > 0.0
 
     def support_gaps(self) -> tuple[FloatArray, NDArray[np.bool_]]:
         """Gap between each robot's top and the object's bottom face, and footprint flags.
@@ -490,15 +602,30 @@ class SlabScene:
             (n,) bool.
         """
         pos, rot = self.object_pose()
-        q = self.robot_positions()
-        centres = np.column_stack((q[:, :2], self.settings.top_height - self.r + q[:, 2]))
-        rel = centres - pos
-        local = rel @ rot  # coordinates in the object's frame (R^T (p - o))
-        gap = -local[:, 2] - self.r
-        inside = np.asarray(
-            self.polygon.contains(local[:, :2] + self.polygon.centroid), dtype=bool
-        ).reshape(self.n)
+        gap, inside = self.gaps_of(pos[None], rot[None], self.robot_positions()[None])
+        return gap[0], inside[0]
+
+    def gaps_of(
+        self, pos: FloatArray, rot: FloatArray, robots: FloatArray
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """:meth:`support_gaps` of K recorded poses at once.
+
+        ``pos`` (K, 3) and ``rot`` (K, 3, 3) the object's poses, ``robots`` (K, n, 3) the
+        robots' joint positions; returns gap (K, n), m, and inside (K, n).
+        """
+        centres = robots.copy()
+        centres[..., 2] += self.settings.top_height - self.r
+        local = np.einsum("kij,kni->knj", rot, centres - pos[:, None, :])  # R^T (p - o)
+        gap = -local[..., 2] - self.r
+        flat = local[..., :2].reshape(-1, 2) + self.polygon.centroid
+        d = flat @ self.polygon.inward_normals.T - self.polygon.offsets
+        inside = (np.min(d, axis=1) >= -1e-9).reshape(gap.shape)  # as contains()
         return gap, inside
+
+    @property
+    def joint_slice(self) -> slice:
+        """Where the robots' joints (x, y, z per robot) are in ``qpos``."""
+        return self._qs
 
     def robot_positions(self) -> FloatArray:
         """(n, 3) joint positions (x, y, z offset) of the robots."""

@@ -33,6 +33,7 @@ step and fall within about 0.1 s; the same paths with |a| <= 2.5-4 m/s^2 slip 5-
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 import os
@@ -48,7 +49,7 @@ from ..exceptions import InvalidInputError
 from ..fileio import write_atomic
 from ..params import DynamicsParams
 from .adapters import motion_record
-from .model import PhysicsSettings, SlabScene, require_mujoco
+from .model import PhysicsSettings, SlabScene, quat_to_mat, require_mujoco
 from .record import LOWERED, STATE_NAMES, MotionRecord
 
 __all__ = ["ReplayReport", "ReplayThresholds", "StageReport", "replay", "write_report"]
@@ -349,6 +350,42 @@ class ReplayReport:
         return "\n".join(lines)
 
 
+def _measure(
+    scene: SlabScene,
+    rec: MotionRecord,
+    qpos: FloatArray,
+    sl: slice,
+    th: ReplayThresholds,
+    com_rest: float,
+    slip: FloatArray,
+    yaw: FloatArray,
+    tilt: FloatArray,
+    drop: FloatArray,
+    gap: FloatArray,
+    lost: NDArray[np.bool_],
+) -> None:
+    """Fill the per-sample measurements of the samples ``sl`` from their engine states.
+
+    ``qpos`` (K, nq) holds the state after each sample (free joint first: position,
+    quaternion; then the robots' x, y, z); the arrays are written in place. A sample's
+    supports are the robots not LOWERED over the interval that ends there (at a stage's
+    first sample: the interval that starts there).
+    """
+    pos = qpos[:, 0:3]
+    rot = quat_to_mat(qpos[:, 3:7])
+    carried = rec.carried[sl]
+    slip[sl] = np.hypot(pos[:, 0] - carried[:, 0], pos[:, 1] - carried[:, 1])
+    tilt[sl] = np.degrees(np.arccos(np.clip(rot[:, 2, 2], -1.0, 1.0)))
+    yaw[sl] = np.degrees(np.arctan2(rot[:, 1, 0], rot[:, 0, 0]))
+    drop[sl] = com_rest - (pos[:, 2] + rot[:, 2, 2] * scene.dynamics.com_height)
+    robots = qpos[:, scene.joint_slice].reshape(-1, scene.n, 3)
+    g, inside = scene.gaps_of(pos, rot, robots)
+    gap[sl] = g
+    idx = np.arange(sl.start, sl.stop)
+    expected = rec.state[np.maximum(idx - 1, sl.start)] != LOWERED
+    lost[sl] = expected & ((g > th.contact_tol) | ~inside)
+
+
 def replay(
     source: Any,
     *,
@@ -429,21 +466,21 @@ def replay(
     h_step = cfg.timestep
     com_rest = cfg.top_height + dyn.com_height
     cos_fall = math.cos(math.radians(th.fall_tilt))
+    h = dyn.com_height
+    qpos = np.full((T, scene.model.nq), np.nan)  # the engine's state at every sample
+    data = scene.data
 
-    def measure(k: int, expected: NDArray[np.bool_]) -> bool:
-        """Record sample k; return True if the object has fallen."""
-        pos, rot = scene.object_pose()
-        slip[k] = math.hypot(pos[0] - rec.carried[k, 0], pos[1] - rec.carried[k, 1])
-        tilt[k] = math.degrees(math.acos(min(1.0, max(-1.0, rot[2, 2]))))
-        yaw[k] = math.degrees(math.atan2(rot[1, 0], rot[0, 0]))
-        drop[k] = com_rest - float(scene.data.xipos[scene.object_body][2])
+    def sample(k: int) -> bool:
+        """Keep sample k's state and contacts; True if the object has fallen."""
+        qp = data.qpos
+        qpos[k] = qp
         contact[k] = scene.touching()
-        g, inside = scene.support_gaps()
-        gap[k] = g
-        lost[k] = expected & ((g > th.contact_tol) | ~inside)
         ran[k] = True
-        fell[k] = rot[2, 2] < cos_fall or drop[k] > th.fall_drop
-        return bool(fell[k])
+        qx, qy = qp[4], qp[5]
+        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        fallen = r22 < cos_fall or com_rest - (qp[2] + r22 * h) > th.fall_drop
+        fell[k] = fallen
+        return bool(fallen)
 
     # node velocities of the smooth interpolation (see the docstring)
     dts = np.diff(rec.t)
@@ -452,6 +489,9 @@ def replay(
     w_prev, w_next = dts[1:, None, None], dts[:-1, None, None]
     nodes[1:-1] = (w_prev * u[:-1] + w_next * u[1:]) / (w_prev + w_next)
     smooth = interpolation == "smooth"
+    steps_of = np.maximum(1, np.rint(dts / h_step).astype(np.int64))
+    # changes[k]: the state of interval k + 1 differs from that of interval k
+    changes = np.any(rec.state[1:-1] != rec.state[:-2], axis=1)
 
     reports: list[StageReport] = []
     fallen = False
@@ -467,28 +507,46 @@ def replay(
             scene.reset(rec.carried[sp.start], rec.robots[sp.start], rec.state[sp.start])
             fallen = False
         rep.ran, rep.restarted = True, restart
-        fallen = measure(sp.start, rec.state[sp.start] != LOWERED)
+        fallen = sample(sp.start)
         last = sp.start
-        for k in range(sp.start, sp.end):
+        # runs of intervals in one robot state, each driven in one vectorised pass
+        cuts = [
+            sp.start,
+            *(int(c) for c in np.flatnonzero(changes[sp.start : sp.end - 1]) + sp.start + 1),
+            sp.end,
+        ]
+        for k, e in itertools.pairwise(cuts):
             if fallen:
                 break
-            steps = max(1, round(float(dts[k]) / h_step))
+            ks = np.arange(k, e)
+            v_from = v_to = None
             if smooth:
-                v0 = np.zeros((n, 2)) if k == sp.start and restart else nodes[k]
-                scene.advance(
-                    rec.robots[k],
-                    rec.robots[k + 1],
-                    rec.state[k],
-                    steps,
-                    v_from=v0,
-                    v_to=nodes[k + 1],
-                    duration=float(dts[k]),
-                )
-            else:
-                scene.advance(rec.robots[k], rec.robots[k + 1], rec.state[k], steps)
-            fallen = measure(k + 1, rec.state[k] != LOWERED)
-            last = k + 1
+                v_from = nodes[ks].copy()
+                if k == sp.start and restart:
+                    v_from[0] = 0.0
+                v_to = nodes[ks + 1]
+            scene.set_state(rec.state[k])
+            targets = scene.servo_targets(
+                rec.robots[ks],
+                rec.robots[ks + 1],
+                rec.state[k],
+                steps_of[ks],
+                v_from=v_from,
+                v_to=v_to,
+                durations=dts[ks] if smooth else None,
+            )
+            marks = np.cumsum(steps_of[ks])
+            done: list[int] = []
+
+            def on_mark(j: int, ks: NDArray[np.int_] = ks, done: list[int] = done) -> bool:
+                done.append(int(ks[j]) + 1)
+                return sample(int(ks[j]) + 1)
+
+            scene.drive(targets, marks, on_mark)
+            last = done[-1]
+            fallen = bool(fell[last])
         sl = slice(sp.start, last + 1)
+        _measure(scene, rec, qpos[sl], sl, th, com_rest, slip, yaw, tilt, drop, gap, lost)
         tt = rec.t[sl]
         rep.max_slip = float(np.max(slip[sl]))
         rep.max_tilt = float(np.max(tilt[sl]))
