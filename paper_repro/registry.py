@@ -77,6 +77,7 @@ THESIS_FIGURES: dict[str, str] = {
 #: Figures beyond the thesis, built by the same command.
 EXTRA_FIGURES: dict[str, str] = {
     "fig_5_1_safety": "Fig. 5.1 mission with the QP safety layer on: margins compared",
+    "fig_5_1_physics": "Fig. 5.1 leg I -> II in MuJoCo: thesis timing vs dynamics-aware timing",
 }
 
 #: Event kinds that ``events.json`` reports (the narrative ones, FIGURES.md).

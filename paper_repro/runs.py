@@ -26,6 +26,7 @@ from .registry import NotBuilt, require
 __all__ = [
     "BASE_FORMATION",
     "BASE_RECONFIGURATION",
+    "first_leg_run",
     "formation_run",
     "mission_run",
     "reconfiguration_run",
@@ -192,3 +193,35 @@ def mission_run(ctx: Context, key: str = "fig_5_1", *, safety: bool | None = Non
     """
     memo_key = f"run:{key}" + (":safe" if safety else "")
     return scenario_run(ctx, key, "mission", safety=safety, memo_key=memo_key)
+
+
+def first_leg_run(ctx: Context, key: str, *, dynamics: bool, safety: bool | None = None) -> Any:
+    """The first transport leg of mission ``key``, alone (memoised).
+
+    The mission file with its waypoints cut after the second one and without the faults
+    that happen later (a fault at the first waypoint stays), run through
+    :func:`mrs_convex.scenario.run_scenario` with the motion model ``dynamics`` (``False``
+    the thesis's kinematic timing, ``True`` the package's dynamic one) and ``safety``
+    (``None`` keeps the file's switch). The leg is the mission's first leg: everything
+    before the second waypoint is the same. Memoised as ``"leg1:<key>:<kinematic |
+    dynamic>:<safety>"``.
+
+    Returns
+    -------
+    mrs_convex.scenario.ScenarioRun
+        ``.result`` is the ``MissionResult``; its first ``"transport"`` stage is the leg.
+    """
+    scenario = require("mrs_convex.scenario", "run_scenario")
+    require(*_STAGE_MODULE["mission"])
+    sc = ctx.load_scenario(key)
+    if sc.kind != "mission" or len(sc.waypoints) < 2:
+        raise ValueError(f"{key}.toml: expected a mission with >= 2 waypoints")
+    mode = "dynamic" if dynamics else "kinematic"
+    memo_key = f"leg1:{key}:{mode}:{safety}"
+
+    def compute() -> Any:
+        faults = tuple(f for f in sc.faults if f.at_waypoint == 0)
+        leg = dataclasses.replace(sc, waypoints=tuple(sc.waypoints[:2]), faults=faults)
+        return scenario.run_scenario(leg, safety=safety, dynamics=dynamics)
+
+    return ctx.memo(memo_key, compute)

@@ -197,6 +197,9 @@ class ReplayReport:
         (T,) the object has fallen (since the last restart).
     ran
         (T,) the sample was simulated.
+    position, quaternion
+        (T, 3) the object frame's origin (c_o on its bottom face), m, and (T, 4) its
+        orientation (w, x, y, z): where the slab is (:meth:`slab_polygon`).
     stages
         One :class:`StageReport` per stage.
     thresholds, dynamics, settings
@@ -223,6 +226,8 @@ class ReplayReport:
     lost: NDArray[np.bool_]
     fell: NDArray[np.bool_]
     ran: NDArray[np.bool_]
+    position: FloatArray
+    quaternion: FloatArray
     stages: list[StageReport]
     thresholds: ReplayThresholds
     dynamics: DynamicsParams
@@ -269,6 +274,20 @@ class ReplayReport:
         """Time of the first fall, s, or ``None``."""
         return _first(self.t, self.fell)
 
+    def slab_polygon(self, k: int) -> FloatArray:
+        """(m, 2) the slab's footprint at sample ``k``: its bottom face seen from above.
+
+        The record's polygon (vertices relative to c_o) rotated by the engine's
+        orientation and placed at its position, projected on the ground. NaN if the
+        sample was not simulated.
+        """
+        rel = self.record.polygon.vertices - self.record.polygon.centroid
+        if not self.ran[k]:
+            return np.full(rel.shape, np.nan)
+        rot = quat_to_mat(self.quaternion[k])
+        world = np.c_[rel, np.zeros(len(rel))] @ rot.T + self.position[k]
+        return world[:, :2]
+
     def to_dict(self, arrays: bool = True) -> dict[str, Any]:
         """JSON-able form; per-step arrays (NaN as None) when ``arrays``."""
         rec = self.record
@@ -303,6 +322,8 @@ class ReplayReport:
             out["yaw"] = clean(self.yaw)
             out["tilt"] = clean(self.tilt)
             out["drop"] = clean(self.drop)
+            out["position"] = [clean(row) for row in self.position]
+            out["quaternion"] = [clean(row) for row in self.quaternion]
             out["n_lost"] = self.n_lost.tolist()
             out["lost"] = self.lost.astype(int).tolist()
             out["fell"] = self.fell.tolist()
@@ -590,6 +611,8 @@ def replay(
         lost=lost,
         fell=fell,
         ran=ran,
+        position=qpos[:, 0:3].copy(),
+        quaternion=qpos[:, 3:7].copy(),
         stages=reports,
         thresholds=th,
         dynamics=dyn,
