@@ -511,12 +511,21 @@ class TransportResult:
         return float(self.t[-1] - self.t[0])
 
     def polygon_at(self, k: int) -> ConvexPolygon:
-        """The object at step ``k``: the start polygon translated to centroid ``k``.
+        """The object at step ``k``: the start polygon moved to centroid ``k``.
 
-        (Kinematic: ``centroid[0]`` is ``polygon0``'s centroid; co-simulated, the
-        centroid is the measured one and the polygon is where the engine has it.)
+        Kinematic: translated (``centroid[0]`` is ``polygon0``'s centroid, the heading
+        is 0). Co-simulated: the centroid is the measured one and the polygon is also
+        turned about it by the measured heading psi_k (the trajectory's ``heading``, the
+        object's rotation since the leg's start): o_j(k) = c_o(k) + R(psi_k) (o_j - c_o(0)).
         """
-        return self.polygon0.translated(self.centroid[k] - self.polygon0.centroid)
+        shift = self.centroid[k] - self.polygon0.centroid
+        psi = 0.0 if self.trajectory is None else float(self.trajectory.heading[k])
+        if psi == 0.0:
+            return self.polygon0.translated(shift)
+        c, s = math.cos(psi), math.sin(psi)
+        rot = np.array([[c, -s], [s, c]])
+        rel = self.polygon0.vertices - self.polygon0.centroid
+        return ConvexPolygon(rel @ rot.T + self.centroid[k])
 
     def events_of(self, kind: str) -> list[Event]:
         """The events of one kind, in order."""

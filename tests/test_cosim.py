@@ -205,3 +205,37 @@ def test_the_kinematic_pause_lets_the_object_slide_on() -> None:
     res = _mission(0.2, CoSimulation(), safety=None, dynamics=None)
     first_move = res.physics.stage_rows()[1]
     assert 0.002 < first_move["max_slip"] < 0.01
+
+
+def test_the_measured_yaw_turns_the_polygon_of_a_co_simulated_leg() -> None:
+    # the slab spins about the vertical when the leg starts (a push the controller does
+    # not know of); friction stops it within the leg, a few degrees on. The leg's polygon
+    # must be the slab where MuJoCo has it: turned by the measured yaw, not only moved.
+    world = CoSimulation()
+    world.start(RECT, FOUR)
+    world.scene.data.qvel[5] = 1.0  # rad/s about the slab's (vertical) z axis
+    iapf = dataclasses.replace(IAPFParams.transport(), v_max=0.2)
+    tr = transport(RECT, FOUR, RECT.centroid + np.array([0.3, 0.0]), iapf=iapf, physics=world)
+    heading = tr.trajectory.heading
+    assert heading[0] == 0.0 and abs(heading[-1]) > np.radians(1.0)
+    # the slab's footprint in the engine now: its vertices rotated and placed by MuJoCo
+    pos, rot = world.scene.object_pose()
+    rel = RECT.vertices - RECT.centroid
+    engine = (np.c_[rel, np.zeros(len(rel))] @ rot.T + pos)[:, :2]
+    final = tr.final_polygon.vertices
+    assert np.allclose(final, engine, atol=1e-6)
+    # a translated polygon (the rigid model's) would be off by centimetres at the corners
+    assert (
+        np.max(
+            np.linalg.norm(
+                RECT.translated(tr.centroid[-1] - RECT.centroid).vertices - engine, axis=1
+            )
+        )
+        > 0.01
+    )
+    # the kinematic leg's polygon is only translated (heading 0 throughout)
+    kin = transport(RECT, FOUR, RECT.centroid + np.array([0.3, 0.0]), iapf=iapf)
+    assert np.all(kin.trajectory.heading == 0.0)
+    assert np.allclose(
+        kin.final_polygon.vertices, RECT.vertices + (kin.centroid[-1] - RECT.centroid)
+    )

@@ -253,6 +253,9 @@ class CoSimulation:
     def measured_state(self, rows: NDArray[np.intp]) -> State:
         """The robots ``rows`` as the world has them and the object's measured c_o, yaw.
 
+        ``heading`` here is the yaw since the world started (rad); a stage's source
+        reports it since the stage started.
+
         The pose is the one recorded after the engine's last step (nothing moved since).
         """
         c, yaw = self._pose()[:2] if self._last is None else self._last
@@ -380,12 +383,21 @@ class _Source:
         self.states[rows] = SUPPORT
         self.expected = self.states != LOWERED
         world.stages.append((label, len(world.rows.t)))
-        self.c_start = world.measured_state(rows).centroid
+        start = world.measured_state(rows)
+        self.c_start = start.centroid
+        self.yaw_start = start.heading
         self.shift = np.zeros(2)
         world._record(t0, self.c_start, self.expected)
 
     def state(self) -> State:
-        return self.world.measured_state(self.rows)
+        """The measured state; ``heading`` is the object's yaw since the stage started.
+
+        (The stage's polygon is the object at its start, so its rotation is measured
+        from there: ``TransportResult.polygon_at`` turns the polygon by it.)
+        """
+        st = self.world.measured_state(self.rows)
+        turn = math.remainder(st.heading - self.yaw_start, math.tau)
+        return State(st.positions, st.centroid, turn)
 
 
 class TransportSource(_Source):
