@@ -25,7 +25,11 @@ def test_quick_start_runs(capsys):
 
 def test_the_two_commands_are_at_the_top():
     head = README.read_text(encoding="utf-8")[:1500]
-    assert 'python -m pip install -e ".[solvers]" && python -m paper_repro' in head
+    assert 'python -m pip install -e ".[paper]" && python -m paper_repro' in head
+    # the `paper` extra installs what every figure needs (fig_5_1_physics runs MuJoCo)
+    pyproject = (README.parent / "pyproject.toml").read_text(encoding="utf-8")
+    paper = re.search(r"^paper = \[(.*)\]$", pyproject, re.M)
+    assert paper and "mrs_convex[solvers]" in paper.group(1) and "[physics]" in paper.group(1)
     assert 'python -m pip install -e ".[test]" && python -m pytest -q' in head
     ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8")
     assert 'pip install --quiet -e ".[test]"' in ci and "python -m pytest -q" in ci
