@@ -293,9 +293,10 @@ def _add_bench(sub: Any) -> None:
         "kind",
         nargs="?",
         default="all",
-        choices=["formation", "safety", "plan", "sim", "all", "campaign-memory"],
+        choices=["formation", "safety", "plan", "sim", "all", "campaign-memory", "physics"],
         help="what to benchmark (default: all = formation, safety and plan); campaign-memory: "
-        "peak memory of a campaign at 10^3 and 10^5 trivial missions",
+        "peak memory of a campaign at 10^3 and 10^5 trivial missions; physics: the MuJoCo "
+        "replay's time per physics step against the engine's own (needs the physics extra)",
     )
     p.add_argument(
         "--sizes",
@@ -334,6 +335,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise CliError("--plot is not available for campaign-memory (use --json)")
         report = bench_campaign_memory(args.sizes, quick=args.quick)
         sys.stdout.write(format_campaign_memory(report) + "\n")
+        if args.json:
+            write_atomic(args.json, json.dumps(report, indent=2) + "\n")
+            sys.stdout.write(f"wrote {args.json}\n")
+        return 0
+    if args.kind == "physics":
+        from .bench.physics import bench_physics, format_physics
+
+        if args.plot:
+            raise CliError("--plot is not available for physics (use --json)")
+        report = bench_physics(args.sizes, quick=args.quick)
+        sys.stdout.write(format_physics(report) + "\n")
         if args.json:
             write_atomic(args.json, json.dumps(report, indent=2) + "\n")
             sys.stdout.write(f"wrote {args.json}\n")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mrs_convex import bench
@@ -89,3 +90,21 @@ def test_bench_formation_references_certified_ipopt_and_agreement() -> None:
     assert agree["scp_higher"] + agree["slsqp_higher"] == round(2 * (1 - agree["agree"]))
     with pytest.raises(ValueError, match="no formation method matches"):
         bench.run("formation", sizes=[4], instances=1, methods=["nonsense"])
+
+
+def test_bench_physics_times_a_replay_against_the_engine(tmp_path) -> None:
+    pytest.importorskip("mujoco")
+    from mrs_convex.bench.physics import bench_physics, format_physics, physics_case
+
+    rec = physics_case(4, 0.5)
+    # a cycloid: from rest to rest, peak acceleration 2.5 m/s^2
+    x = rec.robots[:, 0, 0]
+    a = np.diff(x, 2) / 0.002**2
+    assert np.max(np.abs(a)) == pytest.approx(2.5, rel=0.01)
+    assert x[1] - x[0] < 1e-6 and x[-1] - x[-2] < 1e-5
+    report = bench_physics([4], length=0.5)
+    (row,) = report["rows"]
+    assert row["verdict"] == "holds" and row["max_slip_mm"] < 10
+    assert row["physics_steps"] >= 4 * (row["samples"] - 1)
+    assert row["engine_us"] > 0 and row["overhead"] > 0 and row["wall"] > 0
+    assert "overhead" in format_physics(report)
