@@ -313,3 +313,21 @@ def test_cli_physics_writes_the_report_and_exits_1_when_it_fails(tmp_path, missi
     bad.write_text("{}")
     assert main(["physics", str(bad), "--out", str(tmp_path / "none")]) == 2
     assert not (tmp_path / "none").exists()
+
+
+def test_a_fast_smooth_leg_measures_no_lag_slip_and_the_slab_pose_is_recorded() -> None:
+    # a 10 m cycloid peaking at 4 m/s with |a| <= 2.5 m/s^2: the slab rides along. The pose
+    # is read after each step (qpos); the start-of-step data.xpos would lag 0.5 ms and
+    # show v * 0.5 ms = 2 mm of "slip" at the peak speed.
+    from mrs_convex.bench.physics import physics_case
+
+    rec = physics_case(4, 10.0)
+    v = np.diff(rec.robots[:, 0, 0]) / np.diff(rec.t)
+    assert v.max() == pytest.approx(4.0, rel=0.01)
+    rep = replay(rec)
+    assert rep.holds and rep.max_slip < 0.5e-3
+    # the recorded pose: c_o where the formation carries it, the footprint on the polygon
+    k = len(rep.t) - 1
+    assert np.allclose(rep.position[k, :2], rec.carried[k], atol=0.5e-3)
+    assert np.allclose(rep.slab_polygon(k), rec.polygon_at(k).vertices, atol=1e-3)
+    assert rep.contact[k].all() and not rep.lost.any()
