@@ -355,7 +355,7 @@ class SafetyFilter:
         self._box: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._pairs: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
         self._last_qp: qp.QPProblem | None = None  # for benchmarks: the QP just solved
-        self._zmp_key: bytes | None = None
+        self._zmp_key: FloatArray | None = None
         self._zmp_val: tuple[FloatArray, FloatArray] | None = None
 
     def __repr__(self) -> str:
@@ -606,10 +606,14 @@ class SafetyFilter:
     def _zmp(
         self, Q: FloatArray, c_o: FloatArray, v: FloatArray, dyn: DynamicsParams
     ) -> ZmpLimit | None:
-        """ZMP rows for the support hull of ``Q`` (cached: a rigid translation keeps it)."""
+        """ZMP rows for the support hull of ``Q`` (cached: a rigid translation keeps it).
+
+        A layout within ``1e-9`` m of the cached one (Euler rounding of the robots and
+        c_o) reuses it, as :meth:`mrs_convex.sim.dynamics.MotionModel.zmp_rows` does.
+        """
         rel = Q - c_o
-        key = rel.tobytes()
-        if key != self._zmp_key:
+        key = self._zmp_key
+        if key is None or key.shape != rel.shape or float(np.abs(rel - key).max()) > 1e-9:
             idx = convex_hull(rel)
             val = None
             if idx.size >= 3:
@@ -619,7 +623,7 @@ class SafetyFilter:
                     hull = None
                 if hull is not None:
                     val = (hull.inward_normals, -hull.offsets)  # depth of c_o (origin of rel)
-            self._zmp_key, self._zmp_val = key, val
+            self._zmp_key, self._zmp_val = rel, val
         if self._zmp_val is None:
             return None
         normals, depth = self._zmp_val

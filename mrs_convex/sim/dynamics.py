@@ -86,7 +86,10 @@ class MotionModel:
         self.rest_speed = self.a_b * self.dt
         self._mu_g = d.mu * d.gravity
         self._ratio = d.gravity / d.com_height  # g / h, 1/s^2
-        self._hull_key: bytes | None = None
+        self._hull_key: FloatArray | None = None
+        # follow(): the last (desired, point, goal) and the speed cap, m/s
+        self._follow: tuple[FloatArray | None, FloatArray, FloatArray] | None = None
+        self._cap = math.inf
         self._hull: tuple[FloatArray, FloatArray] | None = None
 
     # -- step 1: the braking envelope --------------------------------------------------
@@ -98,6 +101,49 @@ class MotionModel:
             return desired
         return desired * (cap / speed)
 
+    # -- step 1b: a desired velocity a bounded-acceleration robot can follow ---------------
+    def follow(self, desired: FloatArray, point: FloatArray, goal: FloatArray) -> FloatArray:
+        r"""``desired`` capped at the speed at which the robot can follow its direction.
+
+        The desired velocity is a field :math:`w(q)` (the IAPF output after the
+        envelope). A robot following its direction :math:`\hat w` at speed c turns at
+        the rate :math:`c\, \kappa` with :math:`\kappa = \|d\hat w / ds\|` (1/m, per metre
+        travelled), which needs the centripetal acceleration :math:`c^2 \kappa`; it can
+        follow only while :math:`c^2 \kappa \le a_{env}`. (The magnitude of w is the
+        envelope's business: along it the deceleration is :math:`a_{env}` by
+        construction.) Near obstacles the repulsion of Eq. 3.9 / 4.2 (steep, and scaled
+        by :math:`\rho_{att}^n`) turns :math:`\hat w` around within centimetres: at 1 m/s
+        the robot would need tens of m/s^2, overshoots and circles in the trap (a limit
+        cycle no stall test sees) or bounces along the barrier. So the speed is capped
+        at :math:`c_k = \min(\sqrt{a_{env} / \kappa_k},\ c_{k-1} + a_{env} \Delta t)` with
+        :math:`\kappa_k = \|\hat w_k - \hat w_{k-1}\| / \|q_k - q_{k-1}\|` measured on the
+        last step (no extra field evaluation); the cap rises no faster than the robot can
+        accelerate. At a trap :math:`\hat w` flips, the cap drops, the robot settles and
+        the stall test sees it. A change of the active goal (a temporary target taken or
+        dropped) is not a property of the field: that step does not update
+        :math:`\kappa`.
+        """
+        q = np.asarray(point, dtype=float)
+        w = np.asarray(desired, dtype=float).ravel()
+        speed = float(np.sqrt(np.dot(w, w)))
+        unit = w / speed if speed > 0.0 else None
+        prev = self._follow
+        cap = self._cap
+        if prev is not None:
+            u0, q0, g0 = prev
+            cap = cap + self.envelope_accel * self.dt
+            moved = float(np.sqrt(np.dot(q - q0, q - q0)))
+            if moved > 1e-9 and unit is not None and u0 is not None and np.array_equal(goal, g0):
+                du = unit - u0
+                turn = float(np.sqrt(np.dot(du, du)))
+                if turn > 0.0:
+                    cap = min(cap, math.sqrt(self.envelope_accel * moved / turn))
+        self._follow = (unit, q.copy(), np.array(goal, dtype=float))
+        self._cap = cap
+        if speed <= cap:
+            return desired
+        return desired * (cap / speed)
+
     # -- the ZMP rows of the support hull ------------------------------------------------
     def zmp_rows(
         self, positions: FloatArray, centroid: FloatArray
@@ -105,13 +151,16 @@ class MotionModel:
         """Inward normals (k, 2) and depths d_e (k,) of c_o in the supports' hull.
 
         ``None`` for a repositioning robot or fewer than three non-collinear supports.
-        Cached on the supports relative to c_o (a rigid translation keeps the hull).
+        Cached on the supports relative to c_o: a rigid translation keeps the hull, and
+        the Euler steps of the robots and of c_o differ only by rounding (a relative
+        layout within ``1e-9`` m of the cached one reuses it; the rows then err by at most
+        that much, far below ``zmp_margin``).
         """
         if not self.carries:
             return None
         rel = np.asarray(positions, dtype=float) - centroid
-        key = rel.tobytes()
-        if key != self._hull_key:
+        key = self._hull_key
+        if key is None or key.shape != rel.shape or float(np.abs(rel - key).max()) > 1e-9:
             idx = convex_hull(rel)
             val = None
             if idx.size >= 3:
@@ -121,7 +170,7 @@ class MotionModel:
                     hull = None
                 if hull is not None:
                     val = (hull.inward_normals, -hull.offsets)
-            self._hull_key, self._hull = key, val
+            self._hull_key, self._hull = rel, val
         return self._hull
 
     # -- step 2 without the filter: scale the acceleration into the limits ---------------

@@ -368,7 +368,8 @@ def simulate(
             if braking:
                 nominal = np.zeros_like(velocity)
             else:
-                nominal = model.envelope(nominal, float(np.linalg.norm(real_goal - point)))
+                nominal = model.envelope(nominal, float(np.linalg.norm(active - point)))
+                nominal = model.follow(nominal, point, active)
         command = nominal
         s_changed, s_corr, s_time, s_status = False, 0.0, 0.0, "off"
         if model is not None and safety is None and not ended:
