@@ -573,6 +573,8 @@ class Braking:
 
     def __post_init__(self) -> None:
         speed = np.sqrt(np.einsum("ij,ij->i", self.v_prev, self.v_prev))
+        #: per robot: |v_i|, m/s
+        self.speed = speed
         s = min(float(speed.max()) + self.r, self.v_cap)
         #: a row whose h exceeds this (per unit weight) holds for every allowed u, m
         self.h_cap = (self.dt * s + s * s / (2.0 * self.a_brake)) * (1.0 + 1e-12)
@@ -580,6 +582,9 @@ class Braking:
         self.const = (self.r * self.r - speed * speed) / (2.0 * self.a_brake * self.dt)
         #: 1 / (a_b dt), the coefficient of v_i^T u_i in L_i / dt
         self.gain = 1.0 / (self.a_brake * self.dt)
+        #: per robot: 2 a_b L_i at the braking command u_b = v (1 - a_b dt / |v|)^+, (m/s)^2
+        after = np.maximum(speed - self.a_brake * self.dt, 0.0)
+        self.lin_at_brake = 2.0 * speed * after - speed * speed + self.r * self.r
 
 
 class BrakingBarrier(RowFamily):
@@ -619,6 +624,27 @@ class BrakingBarrier(RowFamily):
     and any u satisfying it (and the acceleration rows) leaves a braking trajectory on
     which h stays non-negative; in particular :math:`h(q^+) \ge 0`.
 
+    **Direction-aware form (beyond the bound above).** That bound charges the whole
+    stopping distance against h whatever the direction of motion, so a robot moving
+    along or away from a barrier at speed s needs :math:`h \ge s^2 / (2 a_b)` (with
+    a_b = 2.9 m/s^2 and h = 1 cm: at most 0.24 m/s). The tangent plane is linear in
+    every :math:`\lambda_i`, so its minimum over :math:`0 \le \lambda_i \le D(u_i)`
+    is exactly :math:`h(q) + \Delta t\, J u - \sum_i p_i(u_i) / (2 a_b)` with
+    :math:`p_i(u_i) = \|u_i\| \max(0, -J_i u_i)` (only the approaching part of the
+    path costs). On the disc :math:`\|u_i - v_i\| \le r` the constant
+    :math:`P_i = (\|v_i\| + r) \max(0, w_i r - J_i v_i)` bounds :math:`p_i` from above
+    (:math:`\|u_i\| \le \|v_i\| + r` and :math:`-J_i u_i \le w_i r - J_i v_i`), so
+    the row :math:`J u \ge -h/\Delta t + \sum_i P_i / (2 a_b \Delta t)` is valid too.
+    Per row and robot the filter keeps the term that is smaller *at the braking
+    command* :math:`u_{b,i} = v_i (1 - a_b \Delta t / \|v_i\|)^+`: :math:`P_i` when
+    :math:`P_i \le w_i (2 v_i^\top u_{b,i} - \|v_i\|^2 + r^2)`, the linear
+    :math:`w_i L_i` otherwise. Both are valid upper bounds of the path's cost, so the
+    row stays safe; the braking command satisfies the chosen row whenever it satisfies
+    the linear one, so the recursive feasibility above (and the brake policy) is kept.
+    Moving away (:math:`J_i v_i \ge w_i r`) costs nothing; passing an obstacle
+    tangentially at speed s costs about :math:`s r / (2 a_b)` (half a step of travel)
+    instead of :math:`s^2 / (2 a_b)`.
+
     **Recursive feasibility.** If the last accepted command satisfied the row, braking
     (:math:`u' = u (1 - \delta/s)`) satisfies the next one: :math:`h(q^+) + \Delta t\,
     J' u' - L(u') \ge D(u) - D(u') - \Delta t\, s' - \epsilon = a_b \Delta t^2/2 -
@@ -652,7 +678,13 @@ class BrakingBarrier(RowFamily):
         n = m.v_prev.shape[0]
         Jb = J.reshape(keep.size, n, 2)
         w = np.sqrt(np.einsum("rik,rik->ri", Jb, Jb))  # (k, n) block norms
-        A = (Jb - (w * m.gain)[:, :, None] * m.v_prev[None]).reshape(keep.size, nv)
-        b = -hk / m.dt + w @ m.const
+        # the direction-aware term P_i (class docstring) where it is the smaller at u_b
+        jv = np.einsum("rik,ik->ri", Jb, m.v_prev)  # J_i v_i, (k, n)
+        p_const = (m.speed + m.r)[None, :] * np.maximum(w * m.r - jv, 0.0)
+        use_p = p_const <= w * m.lin_at_brake[None, :]
+        coef = np.where(use_p, 0.0, w * m.gain)
+        A = (Jb - coef[:, :, None] * m.v_prev[None]).reshape(keep.size, nv)
+        const = np.where(use_p, p_const / (2.0 * m.a_brake * m.dt), w * m.const[None, :])
+        b = -hk / m.dt + const.sum(axis=1)
         tight = base.slack(keep, 1.0 / m.dt)
         return Rows(A, b, hk, lambda i: f"braking {base.label(int(keep[i]))}", tight)

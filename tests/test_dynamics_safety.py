@@ -140,6 +140,31 @@ def test_braking_row_by_hand():
     assert x <= 2.0 + 1e-9
 
 
+def test_direction_aware_braking_row_by_hand():
+    """Along or away from a barrier only the approaching part of the braking path costs:
+    the row is J u >= -h / dt + (|v| + r) max(0, r - J v) / (2 a_b dt) (BrakingBarrier)."""
+    a_b, r = 3.0 * COS, DT * 3.0
+    q = np.array([1.99, 1.0])  # h = 0.01 m to the edge x = 2, J = (-1, 0)
+    for v, cost in (([0.0, 2.0], (2.0 + r) * r), ([-1.0, 0.0], 0.0)):
+        vb = np.array([v])
+        b = BrakingBarrier(KeepIn(q[None], SQUARE, 0.0, single=True), Braking(vb, a_b, r, DT, 20.0))
+        rows = b.qp_rows(2, 1.0, 1.0)
+        assert rows.count == 1
+        np.testing.assert_allclose(rows.A[0], [-1.0, 0.0], atol=1e-12)
+        assert rows.b[0] == pytest.approx(-0.01 / DT + cost / (2 * a_b * DT), rel=1e-12)
+    # head-on (v = (2, 0)) the linear bound of the stopping distance is the smaller one
+    vb = np.array([[2.0, 0.0]])
+    b = BrakingBarrier(KeepIn(q[None], SQUARE, 0.0, single=True), Braking(vb, a_b, r, DT, 20.0))
+    rows = b.qp_rows(2, 1.0, 1.0)
+    np.testing.assert_allclose(rows.A[0], [-1.0 - 2.0 / (a_b * DT), 0.0], rtol=1e-12)
+    # the filter lets a robot 1 cm from the edge slide along it at 2 m/s (the
+    # direction-blind bound allowed sqrt(2 a_b h) = 0.24 m/s)
+    res = make().filter_mover(
+        q, [0.0, 2.0], SQUARE, NONE, v_prev=[0.0, 2.0], dynamics=DynamicsParams()
+    )
+    assert res.status == "ok" and not res.changed
+
+
 def test_brake_policy_when_stopping_in_time_is_impossible():
     d = DynamicsParams(drive_accel=3.0)
     a_b = 3.0 * COS
@@ -324,11 +349,18 @@ def test_braking_aware_balance_keeps_the_cone_along_the_braking_path():
     sup = np.array([[0.3, 0.3], [1.7, 0.3]])  # do not hold c_o = (1, 1) alone
     d = DynamicsParams()
     a_b = d.drive_accel * COS
-    v = np.array([1.2, -0.4])  # braking needs |v|^2 / (2 a_b) = 0.272 m
+    v = np.array([1.2, -0.4])
     n_t, off_t = balance_halfplanes(SQUARE.centroid, sup, margin=0.02, reach=SQUARE.diameter)
     side = int(np.argmin(n_t @ v))  # the half-plane v heads out of
-    # q on the vertical through c_o with h = 0.275 m to that (tightened) half-plane
-    t = (0.275 + off_t[side] - n_t[side] @ [1.0, 1.0]) / n_t[side][1]
+    # the direction-aware braking cost (BrakingBarrier): (|v| + r)(r - n^T v) / (2 a_b)
+    r = DT * d.drive_accel
+    need = (np.linalg.norm(v) + r) * (r - n_t[side] @ v) / (2 * a_b)
+    assert need < np.linalg.norm(v) ** 2 / (2 * a_b)  # below the direction-blind bound
+    # q on the vertical through c_o with h = need + one step's approach to that
+    # (tightened) half-plane: the row is J u >= (P / (2 a_b) - h) / dt, so the command
+    # may approach it no faster than v does
+    h = need + DT * abs(n_t[side] @ v) + 1e-6
+    t = (h + off_t[side] - n_t[side] @ [1.0, 1.0]) / n_t[side][1]
     q = np.array([1.0, 1.0 + t])
     res = make().filter_mover(q, [10.0, -10.0], SQUARE, NONE, sup, v_prev=v, dynamics=d)
     free = make().filter_mover(q, [10.0, -10.0], SQUARE, NONE, None, v_prev=v, dynamics=d)
