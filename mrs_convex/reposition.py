@@ -714,6 +714,12 @@ class MoverController:
         return {"position": state.positions[self.row].tolist(), "temporary": temp.target.tolist()}
 
 
+def _stall_rule(dynamics: DynamicsParams | None) -> str:
+    """The stall rule of a repositioning: ``"progress"`` (Sec. 3.6, the kinematic model)
+    or ``"settling"`` with velocity state (:class:`~mrs_convex.sim.escape.SettlingStall`)."""
+    return "settling" if dynamics is not None and dynamics.enabled else "progress"
+
+
 def _move_robot(
     robot: int,
     row: int,
@@ -758,7 +764,8 @@ def _move_robot(
         target,
         safety=safety_filter,
         monitors=monitors,
-        escape=EscapePolicy(ctrl, target, motion, stall="progress"),
+        # with velocity state a turning robot makes no progress but moves: "settling"
+        escape=EscapePolicy(ctrl, target, motion, stall=_stall_rule(dynamics)),
         t0=t_start,
         dynamics=dynamics,
     )

@@ -79,6 +79,7 @@ __all__ = [
     "EscapePolicy",
     "PlanningChooser",
     "ProgressStall",
+    "SettlingStall",
     "StallRule",
     "TargetChooser",
     "planned_leg",
@@ -152,10 +153,41 @@ class DisplacementStall:
         self._count = 0
 
 
+class SettlingStall:
+    """No progress *and* no net displacement (a repositioning robot with velocity state).
+
+    With bounded acceleration a robot cannot turn at once: one that moves away from its
+    goal (the edge field of Eq. 3.10 pushing it off a spot near the boundary, an
+    overshoot) brakes and turns for up to ``|v| / a_b`` seconds, and one whose field
+    rotates circles its target at a constant distance for a while; in both it makes no
+    progress toward the goal (:class:`ProgressStall` fires) while it plainly moves. A
+    trap is where it also stops moving on average, so this rule needs both: the
+    progress test and the displacement test of :class:`DisplacementStall` (the means of
+    the two halves of the window closer than ``stall_dist / 2``, blind to chatter across
+    the trap). The kinematic model keeps :class:`ProgressStall` alone (Sec. 3.6).
+    """
+
+    name = "settling"
+
+    def __init__(self, motion: MotionParams) -> None:
+        self._progress = ProgressStall(motion)
+        self._displacement = DisplacementStall(motion)
+
+    def update(self, point: FloatArray, goal: FloatArray) -> bool:
+        no_progress = self._progress.update(point, goal)
+        still = self._displacement.update(point, goal)
+        return no_progress and still
+
+    def reset(self) -> None:
+        self._progress.reset()
+        self._displacement.reset()
+
+
 #: The stall rules by name.
-STALL_RULES: dict[str, type[ProgressStall] | type[DisplacementStall]] = {
+STALL_RULES: dict[str, type[ProgressStall] | type[DisplacementStall] | type[SettlingStall]] = {
     "progress": ProgressStall,
     "displacement": DisplacementStall,
+    "settling": SettlingStall,
 }
 
 
@@ -246,7 +278,8 @@ class EscapePolicy:
     motion
         ``force_tol``, ``goal_tol``, ``temp_tol``, ``stall_*`` and ``max_escapes``.
     stall
-        ``"progress"`` or ``"displacement"`` (see the module docstring), or a rule.
+        ``"progress"``, ``"displacement"`` or ``"settling"`` (see the module docstring
+        and :class:`SettlingStall`), or a rule.
     mode
         ``"thesis"`` or ``"planned"``; default ``motion.escape``. ``"planned"`` needs a
         chooser with a ``plan`` method (else it acts as ``"thesis"``).
