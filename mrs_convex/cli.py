@@ -537,6 +537,26 @@ def _add_simulate(sub: Any) -> None:
         'step (needs pip install "mrs_convex[physics]"); log.json gets the per-step slip, '
         "tilt and the verdict (default: none, the kinematic model)",
     )
+    p.add_argument(
+        "--mass",
+        type=float,
+        default=None,
+        help="the object's mass, kg (default: the file's [object] mass or [dynamics] "
+        "object_mass, else 20)",
+    )
+    p.add_argument(
+        "--com-height",
+        type=float,
+        default=None,
+        help="height h of the object's centre of mass above the robot tops, m (default: "
+        "the file's, else 0.15)",
+    )
+    p.add_argument(
+        "--mu",
+        type=float,
+        default=None,
+        help="friction coefficient robot tops / object (default: the file's, else 0.5)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--force",
@@ -707,6 +727,24 @@ def _write_manifest(out: Path, names: Sequence[str], scenario: Any) -> None:
     write_atomic(out / MANIFEST, json.dumps(payload, indent=2) + "\n")
 
 
+def _object_overrides(scenario: Any, args: argparse.Namespace) -> Any:
+    """The scenario with ``--mass``, ``--com-height`` and ``--mu`` applied to its dynamics
+    (they override the file's ``[object]`` / ``[dynamics]`` values)."""
+    import dataclasses
+
+    from .exceptions import InvalidInputError
+
+    pairs = (("object_mass", args.mass), ("com_height", args.com_height), ("mu", args.mu))
+    changes = {k: v for k, v in pairs if v is not None}
+    if not changes:
+        return scenario
+    try:
+        dyn = scenario.dynamics.replace(**changes)
+    except InvalidInputError as exc:
+        raise CliError(f"--mass / --com-height / --mu: {exc}") from exc
+    return dataclasses.replace(scenario, dynamics=dyn)
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``mrs-convex simulate``: validate, run, then write the log, plots and GIF."""
     import time
@@ -718,6 +756,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         import dataclasses
 
         scenario = dataclasses.replace(scenario, motion=scenario.motion.replace(escape=args.escape))
+    scenario = _object_overrides(scenario, args)  # --mass / --com-height / --mu
     if args.physics == "mujoco":
         from .physics import require_mujoco
 

@@ -181,6 +181,41 @@ def _robot_list(value: Any, key: str) -> tuple[int, ...]:
     return ids
 
 
+#: ``[object]`` keys that are properties of the carried object -> ``DynamicsParams`` field.
+_OBJECT_DYNAMICS = {"mass": "object_mass", "com_height": "com_height", "mu": "mu"}
+
+
+def _object_dynamics(obj: Mapping[str, Any], raw: Any, dynamics: Any) -> Any:
+    """Apply ``[object] mass / com_height / mu`` to the ``DynamicsParams``.
+
+    They describe the object (its mass, the height h of its centre of mass above the
+    robot tops, the friction coefficient mu between robot tops and object), so they may
+    sit in ``[object]`` as well as in ``[dynamics]`` (``object_mass``, ``com_height``,
+    ``mu``). Given in both with different values is an error naming both keys. With
+    ``dynamics = false`` they are kept (logged; ``--dynamics on`` uses them).
+    """
+    overrides: dict[str, float] = {}
+    table = raw if isinstance(raw, Mapping) else {}
+    for key, name in _OBJECT_DYNAMICS.items():
+        if key not in obj:
+            continue
+        value = _number(obj[key], f"object.{key}", minimum=0.0, strict=True)
+        if name in table and float(table[name]) != value:
+            raise ScenarioError(
+                f"object.{key} = {value:g} conflicts with dynamics.{name} = "
+                f"{table[name]!r}: give it in one place",
+                f"object.{key}",
+            )
+        overrides[name] = value
+    if not overrides:
+        return dynamics
+    try:
+        return dynamics.replace(**overrides)
+    except InvalidInputError as exc:
+        keys = ", ".join(f"object.{k}" for k in _OBJECT_DYNAMICS if k in obj)
+        raise ScenarioError(f"{keys}: {exc}", "object") from exc
+
+
 def _params(
     cls: type, data: Any, key: str, base: Any, extra: Mapping[str, type] | None = None
 ) -> tuple[Any, dict[str, Any]]:
@@ -330,7 +365,7 @@ class Scenario:
         if "object" not in data:
             raise ScenarioError("missing table [object] (with vertices = [[x, y], ...])", "object")
         obj = data["object"]
-        _table(obj, "object", ("vertices",))
+        _table(obj, "object", ("vertices", *_OBJECT_DYNAMICS))
         if "vertices" not in obj:
             raise ScenarioError("missing key 'object.vertices' = [[x, y], ...]", "object.vertices")
         verts = _points(obj["vertices"], "object.vertices", min_len=3)
@@ -375,6 +410,7 @@ class Scenario:
             dynamics, _ = _params(DynamicsParams, raw_dynamics, "dynamics", DynamicsParams())
         else:
             raise _fail("dynamics", raw_dynamics, "true, false or a [dynamics] table")
+        dynamics = _object_dynamics(obj, raw_dynamics, dynamics)
         mission = data.get("mission", {})
         _table(mission, "mission", ("goal_tol", "max_time"))
         goal_tol = (

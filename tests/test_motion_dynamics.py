@@ -192,3 +192,49 @@ def test_scenario_dynamics_table_and_errors(tmp_path) -> None:
     p.write_text('dynamics = "yes"\n' + base)
     with pytest.raises(ScenarioError, match="dynamics"):
         load_scenario(p)
+
+
+def test_object_mass_com_height_and_mu_in_the_object_table_and_on_the_cli(tmp_path) -> None:
+    """Issue 12 item 1: the object's mass, h and mu as [object] keys (or [dynamics]
+    fields, or simulate's --mass / --com-height / --mu), with clear errors."""
+    from mrs_convex.cli import CliError, _object_overrides, build_parser
+    from mrs_convex.exceptions import ScenarioError
+
+    lines = open("examples/transport.toml").read().splitlines()
+    base = "\n".join(ln for ln in lines if not ln.startswith(("dynamics", " "))) + "\n"
+    obj = "[object]\nvertices = [[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]]\n"
+    assert obj in base
+    p = tmp_path / "o.toml"
+
+    def write(extra_object: str, tail: str = "", head: str = "") -> None:
+        p.write_text(head + base.replace(obj, obj + extra_object) + tail)
+
+    write("mass = 35.0\ncom_height = 0.3\nmu = 0.8\n")
+    d = load_scenario(p).dynamics
+    assert (d.enabled, d.object_mass, d.com_height, d.mu) == (True, 35.0, 0.3, 0.8)
+    assert d.friction_accel == pytest.approx(0.75 * 0.8 * 9.81)
+    # the same value in both places is fine; different values name both keys
+    write("mu = 0.8\n", "\n[dynamics]\nmu = 0.8\n")
+    assert load_scenario(p).dynamics.mu == 0.8
+    write("mu = 0.8\n", "\n[dynamics]\nmu = 0.6\n")
+    with pytest.raises(ScenarioError, match=r"object\.mu = 0\.8 conflicts with dynamics\.mu"):
+        load_scenario(p)
+    for bad in ("mass = 0", "com_height = -0.1", 'mu = "high"', "mu = nan"):
+        write(bad + "\n")
+        key = bad.split(" ")[0]
+        with pytest.raises(ScenarioError, match=f"object.{key}"):
+            load_scenario(p)
+    write("mass = 35.0\n", head="dynamics = false\n")  # kept for --dynamics on
+    d = load_scenario(p).dynamics
+    assert not d.enabled and d.object_mass == 35.0
+    # the CLI overrides the file
+    write("mu = 0.8\n")
+    sc = load_scenario(p)
+    args = build_parser().parse_args(
+        ["simulate", str(p), "--out", str(tmp_path / "o"), "--mu", "0.4", "--com-height", "0.2"]
+    )
+    d = _object_overrides(sc, args).dynamics
+    assert (d.mu, d.com_height, d.object_mass) == (0.4, 0.2, 20.0)
+    args = build_parser().parse_args(["simulate", str(p), "--out", "x", "--mass", "-3"])
+    with pytest.raises(CliError, match="object_mass"):
+        _object_overrides(sc, args)
