@@ -10,10 +10,13 @@ What the loop does with it (:func:`mrs_convex.sim.simulate`, ``dynamics=``):
 
 1. **Desired velocity.** The IAPF output :math:`u_{des}` is capped by the braking
    envelope :math:`\|u_{des}\| \le \sqrt{2\, a_{env}\, d}` with d the distance of the
-   controlled point from the real goal and :math:`a_{env} = a_b / 2` (:attr:`MotionModel.
-   envelope_accel`): a robot at that speed can stop at the goal with half its braking
-   authority, the rest stays for the filter's barriers. Without it a robot at 10 m/s
-   under a 3 m/s^2 drive would overshoot by v^2 / (2 a) = 17 m.
+   controlled point from the active goal (the real one, or the temporary target it heads
+   for: reached within ``temp_tol`` at :math:`\le \sqrt{2 a_{env} temp\_tol}`, so it can
+   turn to the next waypoint) and then by the turn-rate cap of
+   :meth:`MotionModel.follow`; :math:`a_{env} = a_b / 2`
+   (:attr:`MotionModel.envelope_accel`): a robot at that speed can stop at the goal
+   with half its braking authority, the rest stays for the filter's barriers. Without
+   it a robot at 10 m/s under a 3 m/s^2 drive would overshoot by v^2 / (2 a) = 17 m.
 2. **Limits.** With the safety filter on, the filter's dynamic rows do it
    (``SafetyFilter.filter_*(..., v_prev=, dynamics=)``: friction and drive polygons, ZMP,
    braking-aware barriers, status ``"brake"``). With the filter off the limits are
