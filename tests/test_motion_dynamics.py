@@ -238,3 +238,50 @@ def test_object_mass_com_height_and_mu_in_the_object_table_and_on_the_cli(tmp_pa
     args = build_parser().parse_args(["simulate", str(p), "--out", "x", "--mass", "-3"])
     with pytest.raises(CliError, match="object_mass"):
         _object_overrides(sc, args)
+
+
+def test_follow_caps_the_speed_at_the_turn_rate_of_the_field() -> None:
+    """MotionModel.follow: |u| <= sqrt(a_env / kappa), kappa the change of the desired
+    direction per metre travelled; the cap rises by a_env dt per step; a goal change is
+    not a turn of the field."""
+    model = MotionModel(DYN, DT, carries=True)
+    a_env = model.envelope_accel
+    goal = np.array([5.0, 0.0])
+    # a straight field: never capped
+    for k in range(5):
+        w = np.array([2.0, 0.0])
+        out = model.follow(w, np.array([0.004 * k, 0.0]), goal)
+        np.testing.assert_array_equal(out, w)
+    # the field turns by 90 degrees over 1 cm: |du| = sqrt 2, kappa = sqrt 2 / 0.01
+    q = np.array([0.026, 0.0])
+    out = model.follow(np.array([0.0, 2.0]), q, goal)
+    cap = math.sqrt(a_env * 0.01 / math.sqrt(2.0))
+    assert float(np.linalg.norm(out)) == pytest.approx(cap, rel=1e-12)
+    np.testing.assert_allclose(out / np.linalg.norm(out), [0.0, 1.0])
+    # no further turn: the cap rises by a_env dt per step
+    out = model.follow(np.array([0.0, 2.0]), q + np.array([0.0, 0.001]), goal)
+    assert float(np.linalg.norm(out)) == pytest.approx(cap + a_env * DT, rel=1e-12)
+    # a new active goal flips the desired velocity without lowering the cap
+    out = model.follow(np.array([0.0, -2.0]), q + np.array([0.0, 0.002]), np.array([0.0, -5.0]))
+    assert float(np.linalg.norm(out)) == pytest.approx(cap + 2 * a_env * DT, rel=1e-12)
+
+
+def test_settling_stall_needs_no_progress_and_no_net_displacement() -> None:
+    from mrs_convex.sim.escape import ProgressStall, SettlingStall
+
+    motion = MotionParams()
+    n = 2 * round(motion.stall_time / motion.dt)
+    goal = np.zeros(2)
+    # circling the goal at 0.2 m, 0.5 m/s: no progress, but moving (a turning robot)
+    settle, progress = SettlingStall(motion), ProgressStall(motion)
+    hits_s = hits_p = 0
+    for k in range(n):
+        ang = 0.5 * motion.dt * k / 0.2
+        p = 0.2 * np.array([math.cos(ang), math.sin(ang)])
+        hits_s += settle.update(p, goal)
+        hits_p += progress.update(p, goal)
+    assert hits_p > 0 and hits_s == 0
+    # chattering across a trap (period 2) or standing still: stalled
+    for path in (lambda k: [0.3 + 0.01 * (k % 2), 0.0], lambda k: [0.3, 0.0]):
+        rule = SettlingStall(motion)
+        assert any(rule.update(np.array(path(k), dtype=float), goal) for k in range(n))
