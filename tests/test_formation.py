@@ -210,11 +210,37 @@ def test_backend_naming() -> None:
 
 
 def test_solver_failure_is_wrapped(monkeypatch: pytest.MonkeyPatch) -> None:
-    import qpsolvers
+    import daqp
 
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("backend exploded")
 
-    monkeypatch.setattr(qpsolvers, "solve_qp", broken)
+    # qpsolvers:daqp hands qpsolvers' arrays to daqp.solve itself (scp._solve_daqp)
+    monkeypatch.setattr(daqp, "solve", broken)
     with pytest.raises(SolverError, match=r"\[qpsolvers:daqp\].*backend exploded"):
         solve_formation(SQUARE, 4, starts=2)
+
+
+def test_qpsolvers_daqp_subproblem_is_qpsolvers_call() -> None:
+    """The wrapper-free qpsolvers:daqp path gives qpsolvers.solve_qp's step bit for bit."""
+    from mrs_convex.formation.problem import FormationProblem, _value_and_gradient
+    from mrs_convex.formation.scp import QpsolversSubproblem, linearize, restore_feasibility
+
+    rng = np.random.default_rng(7)
+    problem = FormationProblem.create(SQUARE, 6, faulty=np.array([[0.4, 0.5]]))
+    fast = QpsolversSubproblem(problem, "daqp")
+    assert fast._daqp is not None
+    ref = QpsolversSubproblem(problem, "daqp")
+    ref._daqp = None  # the generic path through qpsolvers.solve_qp
+    q0 = rng.uniform(0.2, 1.8, size=(6, 2))
+    restored, _ = restore_feasibility(problem, q0, ref)
+    assert restored is not None
+    for radius, delta in ((None, None), (0.05, 0.03), (0.5, 0.4)):
+        lin = linearize(problem, restored if delta else q0, radius)
+        _, grad = _value_and_gradient(restored, problem.centroid, problem.params.w)
+        if delta is None:
+            grad = np.zeros_like(grad)
+        a = fast.solve(lin, grad, 3.0, delta)
+        b = ref.solve(lin, grad, 3.0, delta)
+        assert a is not None and b is not None
+        assert np.array_equal(a, b)

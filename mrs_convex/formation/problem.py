@@ -19,6 +19,7 @@ answer is checked with them before it is returned.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -137,27 +138,42 @@ def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, 
     """Unchecked core of :func:`objective_gradient` (hot loop of the solvers)."""
     n = q.shape[0]
     rel = q - c
-    order = _order(q, c)  # angular order, ties by distance (formation_order)
-    nxt = np.roll(order, -1)
+    # _order(q, c), reusing rel: the angular order, ties by distance (formation_order)
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    r2 = np.einsum("ij,ij->i", rel, rel)
+    order = np.lexsort((q[:, 1], q[:, 0], r2, ang))
+    nxt = order[_next_index(n)]  # = np.roll(order, -1)
     a = q[order]
     b = q[nxt]
     u = b - a
     length = np.maximum(np.sqrt(np.einsum("ij,ij->i", u, u)), 1e-12)
-    s = u[:, 0] * (c[1] - a[:, 1]) - u[:, 1] * (c[0] - a[:, 0])  # Eq. 2.2 cross product
-    sg = np.where(s < 0, -1.0, 1.0)
+    ax, ay = a[:, 0], a[:, 1]
+    s = u[:, 0] * (c[1] - ay) - u[:, 1] * (c[0] - ax)  # Eq. 2.2 cross product
     dce = np.abs(s) / length  # Eq. 2.3
     inv = 1.0 / length
     # ds/da = (b_y - c_y, c_x - b_x), ds/db = (c_y - a_y, a_x - c_x)
-    ds_da = np.column_stack([b[:, 1] - c[1], c[0] - b[:, 0]])
-    ds_db = np.column_stack([c[1] - a[:, 1], a[:, 0] - c[0]])
+    ds_da = np.empty((n, 2))
+    ds_da[:, 0] = b[:, 1] - c[1]
+    ds_da[:, 1] = c[0] - b[:, 0]
+    ds_db = np.empty((n, 2))
+    ds_db[:, 0] = c[1] - ay
+    ds_db[:, 1] = ax - c[0]
     dl = (dce * inv * inv)[:, None] * u
-    coef = (sg * inv)[:, None]
+    coef = (np.where(s < 0, -1.0, 1.0) * inv)[:, None]
     grad = np.zeros((n, 2))
     grad[order] += coef * ds_da + dl
     grad[nxt] += coef * ds_db - dl
     grad += 2.0 * w * rel  # d/dq of w * d_cq^2, Eq. 2.6
-    value = float(np.sum(dce) + w * np.einsum("ij,ij->", rel, rel))
+    value = float(dce.sum() + w * np.einsum("ij,ij->", rel, rel))
     return value, grad
+
+
+@functools.lru_cache(maxsize=256)
+def _next_index(n: int) -> NDArray[np.intp]:
+    """``[1, 2, ..., n - 1, 0]``: ``order[_next_index(n)] == np.roll(order, -1)``."""
+    idx = np.roll(np.arange(n), -1)
+    idx.setflags(write=False)
+    return idx
 
 
 def packing_bound(polygon: ConvexPolygon, d_r: float, margin: float = 0.0) -> int:

@@ -156,15 +156,31 @@ def _pair_index(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     return ia, ib
 
 
-def _unit(diff: FloatArray, dist: FloatArray, seed_index: NDArray[np.intp]) -> FloatArray:
-    """Unit vectors ``diff / dist``; coincident points get a deterministic direction."""
-    out = np.empty_like(diff)
+def _unit(diff: FloatArray, dist: FloatArray, seed_index: Any) -> FloatArray:
+    """Unit vectors ``diff / dist``; coincident points get a deterministic direction.
+
+    ``seed_index`` gives each row's index for the direction of a coincident pair: an int
+    array, or a callable returning it (evaluated only when some pair coincides).
+    """
     ok = dist > 1e-12
+    if ok.all():  # the usual case: one division (the same values as the masked one)
+        return diff / dist[:, None]
+    out = np.empty_like(diff)
     out[ok] = diff[ok] / dist[ok, None]
-    if np.any(~ok):
-        ang = 2.399963 * seed_index[~ok]  # golden angle: distinct directions
-        out[~ok] = np.column_stack([np.cos(ang), np.sin(ang)])
+    idx = seed_index() if callable(seed_index) else seed_index
+    ang = 2.399963 * idx[~ok]  # golden angle: distinct directions
+    out[~ok] = np.column_stack([np.cos(ang), np.sin(ang)])
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _faulty_index(n: int, m: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Robot and faulty-robot index of every (robot, faulty) pair, robot-major."""
+    fa = np.repeat(np.arange(n), m)
+    fj = np.tile(np.arange(m), n)
+    fa.setflags(write=False)
+    fj.setflags(write=False)
+    return fa, fj
 
 
 @dataclass
@@ -203,26 +219,39 @@ def linearize(problem: FormationProblem, q: FloatArray, radius: float | None) ->
     ia, ib = _pair_index(n)
     diff = q[ia] - q[ib]
     dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-    keep = np.ones(ia.shape[0], bool) if radius is None else dist - d_r <= 2 * radius + 1e-12
-    pu = _unit(diff[keep], dist[keep], np.flatnonzero(keep))
-    ph = dist[keep] - d_r
-    if problem.faulty.shape[0]:
-        m = problem.faulty.shape[0]
-        fa = np.repeat(np.arange(n), m)
-        fj = np.tile(np.arange(m), n)
+    if radius is None:
+        ia_k, ib_k, pu = ia, ib, _unit(diff, dist, lambda: np.arange(ia.shape[0]))
+        ph = dist - d_r
+    else:
+        ph = dist - d_r
+        keep = ph <= 2 * radius + 1e-12
+        if keep.all():
+            ia_k, ib_k, pu = ia, ib, _unit(diff, dist, lambda: np.flatnonzero(keep))
+        else:
+            ia_k, ib_k, ph = ia[keep], ib[keep], ph[keep]
+            pu = _unit(diff[keep], dist[keep], lambda: np.flatnonzero(keep))
+    m = problem.faulty.shape[0]
+    if m:
+        fa, fj = _faulty_index(n, m)
         fdiff = q[fa] - problem.faulty[fj]
         fdist = np.sqrt(np.einsum("ij,ij->i", fdiff, fdiff))
-        fk = np.ones(fa.shape[0], bool) if radius is None else fdist - d_r <= radius + 1e-12
-        fu = _unit(fdiff[fk], fdist[fk], np.flatnonzero(fk))
-        fh = fdist[fk] - d_r
-        fa, fj = fa[fk], fj[fk]
+        fh = fdist - d_r
+        if radius is None:
+            fu = _unit(fdiff, fdist, lambda: np.arange(fa.shape[0]))
+        else:
+            fk = fh <= radius + 1e-12
+            fu = _unit(fdiff[fk], fdist[fk], lambda: np.flatnonzero(fk))
+            fa, fj, fh = fa[fk], fj[fk], fh[fk]
     else:
-        fa, fj, fu, fh = np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros((0, 2)), np.zeros(0)
+        fa, fj, fu, fh = _NO_INDEX, _NO_INDEX, _NO_ROWS, _NO_VALUES
     slack = q @ problem.normals.T - problem.offsets  # (n, k), >= 0 inside (Eq. 2.8)
-    wa, wj = np.nonzero(np.ones_like(slack, bool) if radius is None else slack <= radius + 1e-12)
+    if radius is None:
+        wa, wj = np.nonzero(np.ones_like(slack, bool))
+    else:
+        wa, wj = np.nonzero(slack <= radius + 1e-12)
     return Linearization(
-        pair_a=ia[keep],
-        pair_b=ib[keep],
+        pair_a=ia_k,
+        pair_b=ib_k,
         pair_u=pu,
         pair_h=ph,
         flt_a=fa,
@@ -235,6 +264,13 @@ def linearize(problem: FormationProblem, q: FloatArray, radius: float | None) ->
         wall_h=slack[wa, wj],
         centroid_rhs=n * problem.centroid - q.sum(axis=0),
     )
+
+
+_NO_INDEX = np.zeros(0, np.intp)
+_NO_ROWS = np.zeros((0, 2))
+_NO_VALUES = np.zeros(0)
+for _a in (_NO_INDEX, _NO_ROWS, _NO_VALUES):
+    _a.setflags(write=False)
 
 
 @dataclass
@@ -271,11 +307,24 @@ class QpsolversSubproblem:
         self.backoff = _BACKOFF.get(solver, 1e-10)
         self.last_error: str | None = None
         self.last_exception: BaseException | None = None
+        #: qpsolvers:daqp: the arrays qpsolvers' DAQP interface would build, passed to DAQP
+        #: directly (:meth:`_solve_daqp`; same call, same answer, without the wrapper).
+        self._daqp = None
+        if family == "qpsolvers" and solver == "daqp":
+            import daqp
+
+            self._daqp = daqp
+            nv = 2 * problem.n
+            self._eq = np.zeros((2, nv))  # Eq. 2.11: sum_i d_i = rhs
+            self._eq[0, 0::2] = 1.0
+            self._eq[1, 1::2] = 1.0
 
     def solve(
         self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
     ) -> FloatArray | None:
         """One subproblem: returns the (n, 2) step, or ``None`` if the backend failed."""
+        if self._daqp is not None:
+            return self._solve_daqp(lin, grad, rho, delta)
         t0 = time.perf_counter()
         n = self.problem.n
         nv = 2 * n
@@ -326,6 +375,71 @@ class QpsolversSubproblem:
         finally:
             self.times.solve += time.perf_counter() - t1
             self.times.calls += 1
+        if x is None or not np.all(np.isfinite(x)):
+            self.last_error = self.last_error or "no solution returned"
+            return None
+        return np.asarray(x, dtype=float).reshape(n, 2)
+
+    def _solve_daqp(
+        self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
+    ) -> FloatArray | None:
+        """:meth:`solve` for ``qpsolvers:daqp`` without the wrapper.
+
+        The arrays are those ``qpsolvers.solvers.daqp_.daqp_solve_problem`` builds from the
+        matrices of :meth:`solve` (``blower <= [d; G d; A d] <= bupper``, simple bounds
+        first, equality rows sensed 5 with ``blower = -1e30``, DAQP's default settings),
+        written in place: the same call to DAQP, so the same step, bit for bit (checked on
+        the campaign's formation solves and in ``tests/test_formation.py``).
+        """
+        t0 = time.perf_counter()
+        n = self.problem.n
+        nv = 2 * n
+        p = lin.pair_a.shape[0]
+        r_f = lin.flt_a.shape[0]
+        nrow = p + r_f + lin.wall_a.shape[0]
+        ms = 0 if delta is None else nv
+        mtot = ms + nrow + 2
+        # C = [G; A]: G's rows -u.(d_a - d_b) (Eq. 2.10), -u.d_a (Eq. 3.1), -n_j.d_a (Eq. 2.8)
+        C = np.zeros((nrow + 2, nv))
+        if nrow:
+            ridx = np.arange(nrow)
+            a_idx = np.concatenate([lin.pair_a, lin.flt_a, lin.wall_a])
+            u_all = np.concatenate([lin.pair_u, lin.flt_u, lin.wall_n])
+            C[ridx, 2 * a_idx] = -u_all[:, 0]
+            C[ridx, 2 * a_idx + 1] = -u_all[:, 1]
+            if p:
+                C[ridx[:p], 2 * lin.pair_b] = lin.pair_u[:, 0]
+                C[ridx[:p], 2 * lin.pair_b + 1] = lin.pair_u[:, 1]
+        C[nrow:] = self._eq
+        bupper = np.empty(mtot)
+        blower = np.full(mtot, -1e30)
+        if ms:
+            bupper[:ms] = delta
+            blower[:ms] = -delta
+        backoff = self.backoff
+        bupper[ms : ms + p] = lin.pair_h - backoff
+        bupper[ms + p : ms + p + r_f] = lin.flt_h - backoff
+        bupper[ms + p + r_f : ms + nrow] = lin.wall_h - backoff
+        bupper[ms + nrow :] = lin.centroid_rhs
+        sense = np.zeros(mtot, dtype=np.intc)
+        sense[ms + nrow :] = 5
+        H = np.eye(nv) * rho
+        f = -grad.reshape(-1)
+        t1 = time.perf_counter()
+        self.times.build += t1 - t0
+        x = None
+        try:
+            x, _, flag, _ = self._daqp.solve(H, f, C, bupper, blower, sense, primal_start=None)
+        except Exception as exc:  # DAQP raises plain errors on malformed data
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            self.last_exception = exc
+            self.times.errors += 1
+            x, flag = None, 0
+        finally:
+            self.times.solve += time.perf_counter() - t1
+            self.times.calls += 1
+        if flag <= 0:
+            x = None
         if x is None or not np.all(np.isfinite(x)):
             self.last_error = self.last_error or "no solution returned"
             return None
@@ -516,12 +630,13 @@ def _step_violation(
     Pairs pruned from ``lin`` are provably clear when the step respects the box; if it
     does not (solver tolerance), the full residual is computed instead.
     """
-    if float(np.max(np.abs(step))) > delta * (1 + 1e-6) + 1e-12:
+    if float(np.abs(step).max()) > delta * (1 + 1e-6) + 1e-12:
         return problem.max_violation(q)
     d_r = problem.params.d_r
-    worst = float(np.linalg.norm(q.mean(axis=0) - problem.centroid))  # Eq. 2.11
+    off = np.add.reduce(q, axis=0) / q.shape[0] - problem.centroid  # = q.mean(axis=0) - c_o
+    worst = math.sqrt(off.dot(off))  # Eq. 2.11 (= np.linalg.norm)
     slack = q @ problem.normals.T - problem.offsets  # Eq. 2.8
-    worst = max(worst, -float(np.min(slack)))
+    worst = max(worst, -float(slack.min()))
     if lin.pair_a.shape[0]:
         dv = q[lin.pair_a] - q[lin.pair_b]
         worst = max(worst, d_r - float(np.sqrt(np.min(np.einsum("ij,ij->i", dv, dv)))))
@@ -533,8 +648,8 @@ def _step_violation(
 
 def _polish_centroid(problem: FormationProblem, q: FloatArray) -> FloatArray:
     """Remove the solver's round-off from Eq. 2.11 by a rigid shift (tiny by construction)."""
-    shift = problem.centroid - q.mean(axis=0)
-    return q + shift if float(np.linalg.norm(shift)) < 1e-6 else q
+    shift = problem.centroid - np.add.reduce(q, axis=0) / q.shape[0]  # c_o - q.mean(axis=0)
+    return q + shift if math.sqrt(shift.dot(shift)) < 1e-6 else q  # |shift| (np.linalg.norm)
 
 
 def restore_feasibility(
@@ -609,7 +724,7 @@ def scp_from_start(
     rho: float | None = None
     fails = 0
     while calls < max_iter:
-        gmax = float(np.max(np.abs(grad)))
+        gmax = float(np.abs(grad).max())
         if gmax < 1e-14:
             status = "optimal"
             break
@@ -628,7 +743,7 @@ def scp_from_start(
                 status = f"backend_failed: {sub.last_error}"
                 break
             continue
-        pred = float(np.sum(grad * step))  # linear-model gain of the step
+        pred = float((grad * step).sum())  # linear-model gain of the step
         if pred <= ftol * (1.0 + abs(f)):
             status = "optimal"  # gradient mapping ~ 0: KKT point of the linearisation
             break
