@@ -650,6 +650,13 @@ def mission_metrics(result: Any) -> dict[str, Any]:
     ``min_balance`` the smallest depth of the centroid in the support hull. A violation
     is a margin below ``-MARGIN_TOL``.
 
+    The counts and minima of a move or a leg are read from the kernel's one record, its
+    :class:`~mrs_convex.sim.Trajectory` (``violations(MARGIN_TOL)`` episodes and
+    ``min_margin`` of the ``clearance``, ``boundary`` and ``balance`` monitors, whose
+    limits are rho_c, 0 and 0); a stage result without a trajectory is measured from its
+    per-step arrays. A transport leg has no boundary or balance monitor: a rigid
+    translation keeps the first step's boundary distance and hull depth.
+
     Parameters
     ----------
     result
@@ -685,37 +692,57 @@ def mission_metrics(result: Any) -> dict[str, Any]:
         res = stage.result
         if stage.kind == "reconfiguration":
             for move in res.moves.values():
-                c = np.asarray(move.clearance, dtype=float) - rho["reconfiguration"]
-                b = np.asarray(move.boundary, dtype=float)
-                h = np.asarray(move.balance, dtype=float)
-                steps += c.size
-                collisions += int(np.sum(c < -MARGIN_TOL))
-                outside += int(np.sum(b < -MARGIN_TOL))
-                balance += int(np.sum(h < -MARGIN_TOL))
+                traj = getattr(move, "trajectory", None)
+                if traj is not None:  # the kernel's monitors: one record (sim.Trajectory)
+                    n_bad = _violation_steps(traj)
+                    steps += traj.steps
+                    collisions += n_bad.get("clearance", 0)
+                    outside += n_bad.get("boundary", 0)
+                    balance += n_bad.get("balance", 0)
+                    if traj.steps:
+                        clear.append(traj.min_margin("clearance"))
+                        bound.append(traj.min_margin("boundary"))
+                        bal.append(traj.min_margin("balance"))
+                else:  # a result without the kernel's record: its per-step arrays
+                    c = np.asarray(move.clearance, dtype=float) - rho["reconfiguration"]
+                    b = np.asarray(move.boundary, dtype=float)
+                    h = np.asarray(move.balance, dtype=float)
+                    steps += c.size
+                    collisions += int(np.sum(c < -MARGIN_TOL))
+                    outside += int(np.sum(b < -MARGIN_TOL))
+                    balance += int(np.sum(h < -MARGIN_TOL))
+                    for arr, acc in ((c, clear), (b, bound), (h, bal)):
+                        if arr.size:
+                            acc.append(float(np.min(arr)))
                 interventions += int(np.sum(np.asarray(move.safety_changed, dtype=bool)))
-                count(getattr(move, "trajectory", None), False)
-                for arr, acc in ((c, clear), (b, bound), (h, bal)):
-                    if arr.size:
-                        acc.append(float(np.min(arr)))
+                count(traj, False)
             bound.append(float(res.min_boundary_margin))
             bal.append(float(res.min_balance_margin))
         elif stage.kind == "transport":
-            c = np.asarray(res.clearance, dtype=float) - rho["transport"]
-            n_t = c.size
+            traj = getattr(res, "trajectory", None)
+            if traj is not None:
+                n_t = traj.steps
+                collisions += _violation_steps(traj).get("clearance", 0)
+                if n_t:
+                    clear.append(traj.min_margin("clearance"))
+            else:
+                c = np.asarray(res.clearance, dtype=float) - rho["transport"]
+                n_t = c.size
+                collisions += int(np.sum(c < -MARGIN_TOL))
+                if n_t:
+                    clear.append(float(np.min(c)))
             steps += n_t
-            collisions += int(np.sum(c < -MARGIN_TOL))
             if res.safety_changed is not None:
                 interventions += int(np.sum(np.asarray(res.safety_changed, dtype=bool)))
-            count(getattr(res, "trajectory", None), True)
+            count(traj, True)
             # a rigid translation: boundary distances and the support hull's depth are
-            # those of the first step at every step
+            # those of the first step at every step (the leg has no boundary / balance
+            # monitor)
             q0 = np.asarray(res.robots[0], dtype=float)
             b0 = float(np.min(res.polygon0.boundary_distance(q0)))
             h0 = float(hull_margin(res.polygon0.centroid, q0))
             outside += n_t if b0 < -MARGIN_TOL else 0
             balance += n_t if h0 < -MARGIN_TOL else 0
-            if n_t:
-                clear.append(float(np.min(c)))
             bound.append(b0)
             bal.append(h0)
     # the configurations measured by the mission itself (start, after faults)
@@ -740,6 +767,14 @@ def mission_metrics(result: Any) -> dict[str, Any]:
         **over,
         "events": dict(sorted(events.items())),
     }
+
+
+def _violation_steps(traj: Any) -> dict[str, int]:
+    """Steps below ``-MARGIN_TOL`` per monitor, from ``Trajectory.violations`` episodes."""
+    out: dict[str, int] = {}
+    for v in traj.violations(MARGIN_TOL):
+        out[v.monitor] = out.get(v.monitor, 0) + v.steps
+    return out
 
 
 def _physics_entry(engine: str, status: str, **values: Any) -> dict[str, Any]:

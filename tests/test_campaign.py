@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -323,8 +324,6 @@ def test_bad_generate_arguments():
 
 
 def test_metrics_count_every_violating_step():
-    from types import SimpleNamespace
-
     from mrs_convex.geometry import ConvexPolygon
 
     square = ConvexPolygon([[-2, -2], [2, -2], [2, 2], [-2, 2]])
@@ -490,3 +489,64 @@ def test_dead_worker_is_recorded_then_rerun_on_resume(tmp_path):
     again = cp.run_campaign(6, 4, tmp_path, safety="on", workers=0, **FAKE)
     assert again.ran == len(dead)
     assert not any((r["error"] or {}).get("infrastructure") for r in again.records)
+
+
+def _without_trajectories(result):
+    """A stand-in of a mission result whose stages carry per-step arrays only."""
+    stages = []
+    for st in result.stages:
+        res = st.result
+        if st.kind == "reconfiguration":
+            moves = {
+                k: SimpleNamespace(
+                    clearance=m.clearance,
+                    boundary=m.boundary,
+                    balance=m.balance,
+                    safety_changed=m.safety_changed,
+                )
+                for k, m in res.moves.items()
+            }
+            res = SimpleNamespace(
+                moves=moves,
+                min_boundary_margin=res.min_boundary_margin,
+                min_balance_margin=res.min_balance_margin,
+            )
+        elif st.kind == "transport":
+            res = SimpleNamespace(
+                clearance=res.clearance,
+                safety_changed=res.safety_changed,
+                robots=res.robots,
+                polygon0=res.polygon0,
+            )
+        stages.append(SimpleNamespace(kind=st.kind, result=res))
+    return SimpleNamespace(
+        params=result.params,
+        stages=stages,
+        min_boundary_margin=result.min_boundary_margin,
+        min_balance_margin=result.min_balance_margin,
+        events=result.events,
+        success=result.success,
+        failure=result.failure,
+        failure_record=result.failure_record,
+        t_end=result.t_end,
+    )
+
+
+def test_metrics_read_the_kernel_record_like_the_arrays():
+    """mission_metrics reads Trajectory.violations / min_margin: the numbers of the arrays."""
+    from mrs_convex.scenario import Scenario, run_scenario
+
+    keys = (
+        "steps", "collision_steps", "outside_steps", "balance_loss_steps",
+        "min_clearance", "min_boundary", "min_balance", "safety_interventions",
+    )  # fmt: skip
+    seen_collision = seen_move = False
+    for index in (1, 2):  # seed 3: 1 collides in transport (filter off), 2 reconfigures
+        scenario = Scenario.from_dict(cp.generate_mission(3, index)["scenario"])
+        result = run_scenario(scenario, safety=False, dynamics=False).result
+        m = cp.mission_metrics(result)
+        ref = cp.mission_metrics(_without_trajectories(result))
+        assert {k: m[k] for k in keys} == {k: ref[k] for k in keys}
+        seen_collision |= m["collision_steps"] > 0 and m["min_clearance"] < -cp.MARGIN_TOL
+        seen_move |= any(st.kind == "reconfiguration" for st in result.stages)
+    assert seen_collision and seen_move
