@@ -76,10 +76,19 @@ def as_points_fast(value: ArrayLike, name: str, *, allow_empty: bool = True) -> 
     return as_points(value, name, allow_empty=allow_empty)
 
 
+def _norm(v: FloatArray) -> float:
+    """``float(np.linalg.norm(v))`` of a float vector: ``sqrt(v . v)``, numpy's own
+    operations for a 1-D array (``x.dot(x)``, then the correctly rounded square root)
+    without its dispatch overhead."""
+    if v.ndim == 1 and v.dtype == np.float64:
+        return math.sqrt(v.dot(v))
+    return float(np.linalg.norm(v))
+
+
 def cap_speed(force: ArrayLike, v_max: float) -> FloatArray:
     """Scale ``force`` (a velocity command) down to norm ``v_max`` if it is faster."""
     f = np.asarray(force, dtype=float)
-    norm = float(np.linalg.norm(f))
+    norm = _norm(f)
     return f * (v_max / norm) if norm > v_max else f.copy()
 
 
@@ -94,7 +103,7 @@ def attractive_force(q: ArrayLike, goal: ArrayLike, k_att: float) -> FloatArray:
 def _goal_terms(q: FloatArray, goal: FloatArray, n: float) -> tuple[float, FloatArray, float]:
     """rho_att, unit(q_d - q) and rho_att^(n-1) (0 at the goal)."""
     diff = goal - q
-    rho_att = float(np.linalg.norm(diff))
+    rho_att = _norm(diff)
     if rho_att <= _MIN_DIST:
         return rho_att, np.zeros(2), 0.0
     return rho_att, diff / rho_att, rho_att ** (n - 1.0)
@@ -138,7 +147,17 @@ def obstacle_repulsion(
 def _repulsion(
     Q: FloatArray, to_goal: FloatArray, obs: FloatArray, params: IAPFParams
 ) -> tuple[FloatArray, FloatArray]:
-    """Eq. 3.9 / 4.2 for n robots x m obstacles at once: (n, m, 2) each.
+    """Eq. 3.9 / 4.2 for n robots x m obstacles at once: (n, m, 2) each
+    (:func:`_repulsion_rho` without the distance)."""
+    o1, o2, _ = _repulsion_rho(Q, to_goal, obs, params)
+    return o1, o2
+
+
+def _repulsion_rho(
+    Q: FloatArray, to_goal: FloatArray, obs: FloatArray, params: IAPFParams
+) -> tuple[FloatArray, FloatArray, float]:
+    """Eq. 3.9 / 4.2 for n robots x m obstacles at once: (n, m, 2) each, and the smallest
+    centre distance (clipped at ``_MIN_DIST``; ``inf`` without pairs), m.
 
     ``to_goal`` (n, 2) is q_d - q of each robot. Every robot-obstacle pair is evaluated
     in one pass of array operations and the pairs out of range (rho > rho_o) are zeroed,
@@ -149,15 +168,16 @@ def _repulsion(
     n, m = Q.shape[0], obs.shape[0]
     if m == 0 or n == 0:
         z = np.zeros((n, m, 2))
-        return z, z.copy()
+        return z, z.copy(), math.inf
     delta = Q[:, None, :] - obs[None, :, :]
     sq = delta * delta
     # = np.linalg.norm(delta, axis=-1): the same two-term sum, without its overhead
     rho = np.maximum(np.sqrt(sq[..., 0] + sq[..., 1]), _MIN_DIST)
-    inside = rho <= params.rho_o
-    if not inside.any():
+    rho_min = float(rho.min())
+    if rho_min > params.rho_o:  # = not (rho <= rho_o).any(): every pair out of range
         z = np.zeros((n, m, 2))
-        return z, z.copy()
+        return z, z.copy(), rho_min
+    inside = rho <= params.rho_o
     # rho_att, unit(q_d - q), rho_att^n and rho_att^(n-1) per robot (_goal_terms)
     rho_att = np.sqrt(np.vecdot(to_goal, to_goal))  # = np.linalg.norm of each row
     ra = rho_att.tolist()
@@ -175,7 +195,7 @@ def _repulsion(
     o1 = (params.k_rep_o * gap * rho_att_n[:, None] / rho**2)[..., None] * delta / rho[..., None]
     c2 = 0.5 * params.n * params.k_rep_o * gap**2 * rho_att_n1[:, None]
     o2 = c2[..., None] * u_goal[:, None, :]
-    return o1, o2
+    return o1, o2, rho_min
 
 
 def edge_repulsion(
@@ -222,7 +242,7 @@ def edge_repulsion(
     rho = max(rho, _MIN_DIST)  # on or beyond the boundary: the strongest push
     c_o = polygon.centroid if centroid is None else np.asarray(centroid, dtype=float)
     to_c = c_o - q
-    dist_c = float(np.linalg.norm(to_c))
+    dist_c = _norm(to_c)
     u_c = to_c / dist_c if dist_c > _MIN_DIST else np.zeros(2)
     rho_att, u_goal, rho_att_n1 = _goal_terms(q, goal, params.n)
     gap = 1.0 / rho - 1.0 / params.rho_e
@@ -334,6 +354,9 @@ class TransportForces:
     rep: FloatArray
     total: FloatArray
     command: FloatArray
+    #: Smallest robot-obstacle centre distance (clipped at 1e-6 m), m; ``None`` when the
+    #: pairs were not evaluated (all proved out of range).
+    nearest: float | None = None
 
     @property
     def magnitude(self) -> float:
@@ -372,13 +395,38 @@ def transport_forces(
     c_d = as_point_fast(goal, "goal")
     q = as_points_fast(robots, "robots")
     obs = as_points_fast(obstacles, "obstacles")
+    return _transport_forces(c, c_d, q, obs, params)
+
+
+def _transport_forces(
+    c: FloatArray,
+    c_d: FloatArray,
+    q: FloatArray,
+    obs: FloatArray,
+    params: IAPFParams,
+    *,
+    out_of_range: bool = False,
+) -> TransportForces:
+    """Unchecked core of :func:`transport_forces` (finite float arrays of the right shapes).
+
+    ``out_of_range=True`` is the caller's proof that every robot is farther than rho_o
+    from every obstacle (``RigidBodyController`` bounds the distances of a rigid
+    translation): Eq. 4.2 is then zero for every pair, and the pairs are not evaluated.
+    The result is the one the full evaluation gives (its zero rows, ``att + 0``).
+    """
     shift = c_d - c
-    att = attractive_force(c, c_d, params.k_att)
+    att = params.k_att * shift  # = attractive_force(c, c_d, k_att), Eq. 4.1
+    if out_of_range:
+        n, m = q.shape[0], obs.shape[0]
+        o1, o2 = np.zeros((n, m, 2)), np.zeros((n, m, 2))
+        rep = np.zeros((n, 2))
+        total = att + 0.0  # = att + rep.sum(axis=0)
+        return TransportForces(att, o1, o2, rep, total, cap_speed(total, params.v_max))
     # each robot's target is q_i + shift (computed as such: (q_i + shift) - q_i)
-    o1, o2 = _repulsion(q, (q + shift) - q, obs, params)
+    o1, o2, rho_min = _repulsion_rho(q, (q + shift) - q, obs, params)
     rep = o1.sum(axis=1) + o2.sum(axis=1)
     total = att + rep.sum(axis=0)
-    return TransportForces(att, o1, o2, rep, total, cap_speed(total, params.v_max))
+    return TransportForces(att, o1, o2, rep, total, cap_speed(total, params.v_max), nearest=rho_min)
 
 
 # ---------------------------------------------------------------------------------------
@@ -421,9 +469,9 @@ def local_minimum_condition(
         while heading to a temporary target).
     """
     f = np.asarray(force, dtype=float)
-    dist = float(np.linalg.norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float)))
+    dist = _norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float))
     arrive = motion.goal_tol if tol is None else float(tol)
-    return bool(np.linalg.norm(f) < motion.force_tol and dist > arrive)
+    return bool(_norm(f) < motion.force_tol and dist > arrive)
 
 
 def reaching_target_condition(q: ArrayLike, goal: ArrayLike, tol: float) -> bool:
@@ -434,7 +482,7 @@ def reaching_target_condition(q: ArrayLike, goal: ArrayLike, tol: float) -> bool
     disappears and the real one is restored), ``motion.goal_tol`` for the final target
     (the robot has finished repositioning; the next robot in the queue starts).
     """
-    d = float(np.linalg.norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float)))
+    d = _norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float))
     return d <= tol
 
 

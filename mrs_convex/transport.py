@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 from .events import Event, Failure
 from .exceptions import InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin, obstacle_array
-from .iapf import candidate_targets, transport_forces
+from .iapf import _transport_forces, candidate_targets, transport_forces
 from .params import DynamicsParams, IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy, planned_leg
 from .sim.loop import Command, RigidBodyState, State, simulate
@@ -66,6 +66,8 @@ logger = logging.getLogger(__name__)
 _COLLISION_TOL = 1e-9
 
 FloatArray = NDArray[np.float64]
+
+_SQRT2 = math.sqrt(2.0)
 
 #: Relative tolerance on "outside the repulsive range": the candidate P of Eq. 3.12 lies
 #: exactly on the range of the obstacle it was built from.
@@ -830,12 +832,28 @@ class RigidBodyController:
         self.xy = obstacle_array(self.obstacles)
         self.iapf = iapf
         self.motion = motion
+        #: (nearest robot-obstacle distance, robot positions) of the last evaluation
+        self._far: tuple[float, FloatArray] | None = None
 
     def point(self, state: State) -> FloatArray:
         return state.centroid
 
     def command(self, state: State, goal: FloatArray) -> Command:
-        f = transport_forces(state.centroid, goal, state.positions, self.xy, self.iapf)
+        # Eq. 4.2 is zero while every robot stays beyond rho_o of every obstacle. A robot
+        # that moved by at most s since the pairs were last evaluated (nearest centre
+        # distance d) is at least d - s from every obstacle, s <= sqrt 2 max |dq|: when
+        # d - s > rho_o (+ 1e-6 m for the clipping and the rounding) the pairs are
+        # skipped -- the forces are those of the full evaluation, exactly.
+        q = state.positions
+        ref = self._far
+        far = False
+        if ref is not None and ref[1].shape == q.shape:
+            far = ref[0] - _SQRT2 * float(np.abs(q - ref[1]).max()) > self.iapf.rho_o + 1e-6
+        if far:
+            f = _transport_forces(state.centroid, goal, q, self.xy, self.iapf, out_of_range=True)
+        else:
+            f = transport_forces(state.centroid, goal, q, self.xy, self.iapf)
+            self._far = None if f.nearest is None else (f.nearest, q.copy())
         return Command(f.command, f.total, {"att": f.att, "rep": f.rep})
 
     def filter(self, safety: Any, state: State, nominal: FloatArray, **dynamic: Any) -> Any:

@@ -60,6 +60,7 @@ every step of the run while the goal is unchanged, and reset when it changes.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
@@ -146,7 +147,7 @@ class DisplacementStall:
         w = self._buf[self._next : self._next + size]
         # = w[half:].mean(axis=0) - w[:half].mean(axis=0), without np.mean's overhead
         shift = np.add.reduce(w[half:], axis=0) / half - np.add.reduce(w[:half], axis=0) / half
-        return float(np.linalg.norm(shift)) < self.limit
+        return math.sqrt(shift.dot(shift)) < self.limit  # |shift| (= np.linalg.norm)
 
     def reset(self) -> None:
         self._next = 0

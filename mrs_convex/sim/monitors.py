@@ -128,16 +128,20 @@ class Clearance(Monitor):
         self.labels = list(labels)
         self.rows = np.asarray(rows, dtype=np.intp)
         self.robot_ids = list(robot_ids)
+        #: every row, in order (transport): positions[rows] is positions itself
+        self._all = bool(np.array_equal(self.rows, np.arange(self.rows.size)))
 
     def _dist(self, positions: FloatArray) -> FloatArray:
-        diff = positions[self.rows][:, None, :] - self.obstacles[None, :, :]
+        full = self._all and positions.shape[0] == self.rows.size
+        q = positions if full else positions[self.rows]
+        diff = q[:, None, :] - self.obstacles[None, :, :]
         # = np.linalg.norm(diff, axis=-1), the same operations without its overhead
         return np.sqrt(np.add.reduce(diff * diff, axis=-1))
 
     def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
         if self.obstacles.shape[0] == 0:
             return math.inf
-        return float(np.min(self._dist(positions)))
+        return float(self._dist(positions).min())
 
     def nearest(self, positions: FloatArray) -> tuple[int, int, float]:
         """(row index into ``rows``, obstacle index, distance) of the closest pair."""
