@@ -150,7 +150,7 @@ class Barrier(RowFamily):
     def qp_rows(self, nv: int, rate: float, h_max: float) -> Rows:
         """``J x >= -rate * h`` for every barrier the box does not imply."""
         h = self.compute_barrier()
-        keep = np.flatnonzero(h < self.box_factor * h_max)
+        keep = (h < self.box_factor * h_max).nonzero()[0]  # = np.flatnonzero (h is 1-D)
         if not keep.size:
             return Rows(_EMPTY.reshape(0, nv), _EMPTY, _EMPTY)
         hk = h[keep]

@@ -169,6 +169,15 @@ def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, 
 
 
 @functools.lru_cache(maxsize=256)
+def _upper_pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``np.triu_indices(n, 1)``, cached and read-only."""
+    ia, ib = np.triu_indices(n, 1)
+    ia.setflags(write=False)
+    ib.setflags(write=False)
+    return ia, ib
+
+
+@functools.lru_cache(maxsize=256)
 def _next_index(n: int) -> NDArray[np.intp]:
     """``[1, 2, ..., n - 1, 0]``: ``order[_next_index(n)] == np.roll(order, -1)``."""
     idx = np.roll(np.arange(n), -1)
@@ -355,10 +364,13 @@ def constraint_residuals(positions: ArrayLike, problem: FormationProblem) -> dic
     d_r = problem.params.d_r
     slack = q @ problem.normals.T - problem.offsets
     boundary = max(0.0, -float(np.min(slack)))
-    diff = q[:, None, :] - q[None, :, :]
-    dist = np.sqrt(np.sum(diff * diff, axis=-1))
-    iu = np.triu_indices(problem.n, 1)
-    pairwise = max(0.0, d_r - float(np.min(dist[iu]))) if problem.n > 1 else 0.0
+    if problem.n > 1:
+        ia, ib = _upper_pairs(problem.n)  # the pairs a < b (np.triu_indices(n, 1))
+        diff = q[ia] - q[ib]
+        dist = np.sqrt(np.sum(diff * diff, axis=-1))
+        pairwise = max(0.0, d_r - float(np.min(dist)))
+    else:
+        pairwise = 0.0
     if problem.faulty.shape[0]:
         df = np.linalg.norm(q[:, None, :] - problem.faulty[None, :, :], axis=-1)
         faulty = max(0.0, d_r - float(np.min(df)))

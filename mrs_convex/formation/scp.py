@@ -318,6 +318,7 @@ class QpsolversSubproblem:
             self._eq = np.zeros((2, nv))  # Eq. 2.11: sum_i d_i = rhs
             self._eq[0, 0::2] = 1.0
             self._eq[1, 1::2] = 1.0
+            self._H = np.zeros((nv, nv))
 
     def solve(
         self, lin: Linearization, grad: FloatArray, rho: float, delta: float | None
@@ -423,7 +424,8 @@ class QpsolversSubproblem:
         bupper[ms + nrow :] = lin.centroid_rhs
         sense = np.zeros(mtot, dtype=np.intc)
         sense[ms + nrow :] = 5
-        H = np.eye(nv) * rho
+        H = self._H  # = np.eye(nv) * rho (DAQP copies its inputs)
+        H.flat[:: nv + 1] = rho
         f = -grad.reshape(-1)
         t1 = time.perf_counter()
         self.times.build += t1 - t0
