@@ -31,6 +31,8 @@ EVENT_KINDS: dict[str, str] = {
     "safety_relaxed": "the safety QP was infeasible and its balance margin was relaxed",
     "safety_hold": "the safety QP was infeasible even relaxed: the robot(s) held still",
     "safety_brake": "the dynamic safety QP had no verified command: the robot(s) braked",
+    "goal_blocked": "a robot's spot at the next waypoint lies in an obstacle's collision "
+    "range: the survivors re-form before the leg (beyond the thesis)",
     "failure": "a stage could not complete; detail has the reason",
 }
 

@@ -664,6 +664,12 @@ def run_mission(
         robot_radius=formation.r,
         max_time=max_time,
         physics=world,
+        goal_rule=None
+        if motion.escape != "planned"
+        else (
+            max(transport_params.rho_c, safety.clearance or 0.0),
+            reformation.d_r,
+        ),
     )
     run.margins.measure(team.polygon, team.q, obs)
     record = run.execute()
@@ -783,6 +789,11 @@ class _MissionRun:
     physics: Any = None  # physics.cosim.CoSimulation of a co-simulated mission
     margins: _Margins = field(default_factory=lambda: _Margins())
     reached_last: bool = False
+    goal_fixed: dict[int, bool] = field(default_factory=dict)
+    #: The blocked-goal rule (``motion.escape == "planned"``): ``(keep, d_r)`` -- the
+    #: transport's collision range (rho_c, or the filter's clearance when larger) and the
+    #: formation's d_r -- or ``None`` (the thesis's mission).
+    goal_rule: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         self.pending_time = sorted(
@@ -898,6 +909,128 @@ class _MissionRun:
             f"{self.waypoints[leg].label}",
         )
 
+    # -- the blocked goal (beyond the thesis, ``motion.escape = "planned"``) ----------------
+    def clear_goal(self, leg: int) -> Failure | None:
+        """Re-form under the still object when the formation cannot stand at the goal.
+
+        The rigid MRS reaches centroid c_d only if every robot's spot there,
+        ``c_d + (q_i - c_o)``, keeps the collision range ``keep`` from every obstacle and
+        failed robot: c_d must lie outside every configuration-space disc of
+        :func:`mrs_convex.planning.transport_free_space`. A robot that failed at the
+        previous waypoint stays where it failed, so when the next waypoint is nearer than
+        the object's size it may stand where a survivor's spot will be: no path to the
+        goal exists for this formation (the planner proves it at the end of the leg:
+        ``no_path``, "the MRS's goal lies inside the collision range of robot 9 (robot 6)").
+
+        The rule: before the leg, the survivors reconfigure once more under the still
+        object, as in Sec. 3.1-3.6 -- a new formation of Eq. 3.2 in which the obstacles
+        and failed robots that will lie under the object at the goal are further fixed
+        obstacles of Eq. 3.1, moved into the object's current frame (``o - (c_d - c_o)``,
+        those within d_r of the object), with the failed robots standing under the
+        object now as static supports and obstacles (Eq. 3.1 again); the Hungarian
+        reassignment (Eq. 3.3-3.4); the balance-keeping queue (Sec. 3.5-3.6). Every spot
+        then keeps d_r >= keep from those points at the goal, so the goal is free. A
+        ``goal_blocked`` event names the blocking discs; the stage is a
+        ``"reconfiguration"`` whose ``where`` says ``"... for waypoint III (goal
+        blocked)"``; its failure is the mission's. A goal still blocked after that
+        reconfiguration (or one that its formation cannot keep off) fails the leg with
+        kind ``no_path``. Returns ``None`` when the goal is free (or was freed).
+        """
+        assert self.goal_rule is not None
+        keep, d_r = self.goal_rule
+        team, wp = self.team, self.waypoints[leg]
+        name = f"transport {self.waypoints[leg - 1].label} -> {wp.label}"
+        blocked = _goal_blockers(team, wp.position, self._all_obstacles(), keep)
+        if not blocked:
+            return None
+        if self.goal_fixed.get(leg, False):
+            return Failure(
+                "no_path",
+                team.t,
+                "mrs",
+                tuple(blocked),
+                f"no path: the MRS's goal {wp.label} lies inside the collision range of "
+                f"{', '.join(blocked)} also after the reconfiguration for it",
+                stage=name,
+            )
+        self.goal_fixed[leg] = True
+        c = team.polygon.centroid
+        shift = wp.position - c
+        standing = [o for o in team.failed_obs if bool(team.polygon.contains(o.position))]
+        others = [o for o in self._all_obstacles() if o not in standing]
+        ghosts = np.array([o.position - shift for o in self._all_obstacles()]).reshape(-1, 2)
+        ghosts = ghosts[np.asarray(team.polygon.boundary_distance(ghosts)) > -d_r]
+        prev = self.waypoints[leg - 1]
+        at_prev = float(np.linalg.norm(c - prev.position)) <= keep
+        here = f"waypoint {prev.label}" if at_prev else f"t = {team.t:.3f} s"
+        where = f"{here} for waypoint {wp.label} (goal blocked)"
+        self.events.append(
+            Event(
+                "goal_blocked",
+                "mrs",
+                team.t,
+                tuple(blocked),
+                {
+                    "waypoint": wp.label,
+                    "goal": wp.position.tolist(),
+                    "keep": keep,
+                    "avoid": ghosts.tolist(),
+                    "reason": f"at waypoint {wp.label} a robot would stand within {keep:g} m "
+                    f"of {', '.join(blocked)}",
+                },
+            )
+        )
+        self.notify(f"reconfiguration at {where}")
+        slipped = self._slipped("reconfiguration", where)
+        if slipped is not None:
+            return slipped
+        ids = list(team.ids) + [int(o.failed_robot) for o in standing]  # type: ignore[arg-type]
+        q = np.vstack([team.q] + [o.position[None, :] for o in standing])
+        try:
+            res = self.reconfigure(
+                team.polygon,
+                q,
+                ids[len(team.ids) :],
+                others,
+                robot_ids=ids,
+                t0=team.t,
+                avoid=ghosts,
+            )
+        except InfeasibleError as exc:
+            return Failure(
+                "no_path",
+                team.t,
+                "mrs",
+                tuple(blocked),
+                f"no path: the MRS's goal {wp.label} is blocked by {', '.join(blocked)} and "
+                f"no new formation keeps off them there: {exc}",
+                stage=f"reconfiguration at {where}",
+            )
+        t1 = _end_time(res, team.t)
+        self.stages.append(
+            MissionStage(
+                "reconfiguration",
+                leg - 1 if at_prev else leg,
+                team.t,
+                t1,
+                res,
+                tuple(team.ids),
+                where,
+            )
+        )
+        self.events.extend(e for e in res.events if e.kind != "fault")  # failed earlier
+        self.margins.update(res)
+        team.keep(list(team.ids), _survivor_positions(res, ids, team.ids))
+        team.t = t1
+        if not res.success:
+            return _wrap(
+                res.failure_record,
+                f"reconfiguration at {where} failed: {res.failure}",
+                f"reconfiguration at {where}",
+                t1,
+            )
+        return self.clear_goal(leg)
+
     def transport_leg(self, leg: int) -> Failure | None:
         """Carry the object to waypoint ``leg``, pausing for timed faults (ch. 4)."""
         team, wps, max_time = self.team, self.waypoints, self.max_time
@@ -908,6 +1041,10 @@ class _MissionRun:
             t_stop = float(self.pending_time[0].at_time) if self.pending_time else None  # type: ignore[arg-type]
             if max_time is not None:
                 t_stop = max_time if t_stop is None else min(t_stop, max_time)
+            if self.goal_rule is not None:
+                why = self.clear_goal(leg)
+                if why is not None:
+                    return why
             self.notify(name)
             slipped = self._slipped(name)
             if slipped is not None:
@@ -976,6 +1113,24 @@ class _MissionRun:
             if failure is None and leg == len(wps) - 1:
                 self.reached_last = True
         return failure
+
+
+def _goal_blockers(
+    team: _Team, goal: FloatArray, obstacles: Sequence[Obstacle], keep: float
+) -> list[str]:
+    """Configuration-space discs ``"robot 9 (robot 6)"`` that hold the goal centroid.
+
+    Robot i stands at ``goal + (q_i - c_o)`` when the centroid is at ``goal``; it is
+    closer than ``keep`` to obstacle o exactly when ``goal`` lies in the disc of radius
+    ``keep`` at ``o - (q_i - c_o)`` (:func:`mrs_convex.planning.transport_free_space`).
+    """
+    if not obstacles:
+        return []
+    spots = goal + (team.q - team.polygon.centroid)
+    xy = np.array([o.position for o in obstacles])
+    d = np.linalg.norm(spots[:, None, :] - xy[None, :, :], axis=-1)
+    rows, cols = np.nonzero(d < keep)
+    return [f"{obstacles[j].label} (robot {team.ids[i]})" for i, j in zip(rows, cols, strict=True)]
 
 
 def _wrap(inner: Failure | None, message: str, stage: str, t: float) -> Failure:

@@ -789,6 +789,7 @@ def reconfigure(
     t0: float = 0.0,
     dynamics: DynamicsParams | None = None,
     physics: Any = None,
+    avoid: ArrayLike | None = None,
 ) -> ReconfigurationResult:
     """Accommodate severe faults: new formation, reassignment, one-by-one repositioning.
 
@@ -841,6 +842,13 @@ def reconfigure(
         move runs on its MuJoCo state source (the mover SLIDEs, the other robots --
         the failed ones too -- SUPPORT; the object's pose is measured; a fall ends the
         move with failure ``"object_fell"``).
+    avoid
+        (k, 2) further points that the spots of the new formation keep at least d_r
+        from, in the object's current frame: Eq. 3.1 with these points as fixed
+        obstacles (beyond the thesis). :func:`mrs_convex.mission.run_mission` passes the
+        obstacles and failed robots that will lie under the object at the next
+        waypoint, moved into the object's current frame (``o - (c_goal - c_o)``), so
+        that the formation can stand at that waypoint. Ignored with ``targets``.
 
     Returns
     -------
@@ -917,10 +925,13 @@ def reconfigure(
                 f"formation_kwargs: unknown key(s) {unknown}; allowed: method, backend, "
                 "starts, seed"
             )
+        keep_off = f_pos
+        if avoid is not None:
+            keep_off = np.vstack([f_pos, as_points(avoid, "avoid")])
         fres = solve_formation(
             polygon,
             len(survivors),
-            faulty=f_pos if fl else None,
+            faulty=keep_off if keep_off.shape[0] else None,
             params=formation,
             initial=s_pos,
             **kwargs,
