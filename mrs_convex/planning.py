@@ -110,7 +110,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -128,6 +128,7 @@ __all__ = [
     "WaypointFollower",
     "plan_path",
     "plan_robot_escape",
+    "pinch_exit",
     "plan_transport_escape",
     "robot_free_space",
     "separating_wall",
@@ -1741,6 +1742,9 @@ def plan_path(
             waypoints=g[None, :].copy(),
             length=0.0,
         )
+    exit_point = pinch_exit(space, s, params)
+    if exit_point is not None:
+        return _backed_off(space, s, exit_point, g, params)
     passes_try = [(params.clearance, params.boundary_clearance)]
     if (params.min_clearance, params.min_boundary_clearance) != passes_try[0]:
         passes_try.append((params.min_clearance, params.min_boundary_clearance))
@@ -1805,6 +1809,110 @@ def plan_path(
             "obstacles separates them (a passage within the numerical tolerance "
             f"tol = {tol:g} m?)"
         ),
+        stats=stats,
+    )
+
+
+#: A start is pinched when its best exit direction keeps less than this first-order rate
+#: (cosine) from every near disc: a free wedge narrower than about 2 x 5.7 degrees.
+_PINCH_RATE = 0.1
+#: A best exit rate down to minus this still counts (discs exactly tangent: the common
+#: tangent leaves both at second order; the exit segment is checked exactly).
+_PINCH_SLACK = 1e-6
+
+
+def pinch_exit(
+    space: FreeSpace, start: ArrayLike, params: PlannerParams | None = None
+) -> FloatArray | None:
+    """A backed-off point for a start pinched between discs, or ``None`` (beyond the thesis).
+
+    A point that lies within ``params.clearance`` of two or more discs whose outward
+    normals nearly oppose each other (two robots on the barrier of one obstacle from
+    opposite sides, or a robot between two obstacles) has free directions only in a thin
+    wedge around their common tangent. A velocity filter that keeps every clearance
+    non-decreasing to first order (the control barrier rows ``g_i . v >= -gamma h_i`` of
+    :mod:`mrs_convex.safety`, with ``h_i`` ~ 0) then admits almost nothing, and a plan
+    that leaves along the wrong side of the tangent is held for good (campaign mission
+    715 of seed 2026). The exit: the unit direction d that maximises
+    ``min_i g_i . d`` over the near discs (g_i the outward unit normal of disc i at the
+    start; the optimum of this max-min on the circle lies at some g_i or where two rates
+    are equal, d perpendicular to g_i - g_j), when that best rate is below 0.1 (a pinch), and
+    the nearest point ``start + s d`` at which every disc keeps ``params.clearance``
+    (``s`` up to four collision radii, the segment free and inside the container). Moving
+    along d increases every near clearance at first order, so the filter accepts it;
+    the plan then starts from that point (:func:`plan_path`).
+
+    Parameters
+    ----------
+    space
+        The free space.
+    start
+        The trapped point (2,), m.
+    params
+        Planner margins (default :class:`PlannerParams`).
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The exit point (2,), or ``None`` when the start is not pinched or no exit
+        keeps the clearance.
+    """
+    params = PlannerParams() if params is None else params
+    s = as_point(start, "start")
+    if space.n_discs < 2:
+        return None
+    dc = space.disc_clearance(s)[0]
+    near = np.flatnonzero(dc < params.clearance)
+    if near.shape[0] < 2:
+        return None
+    g = s - space.centres[near]
+    norm = np.linalg.norm(g, axis=1)
+    if np.any(norm <= params.tol):
+        return None
+    g = g / norm[:, None]
+    # max_d min_i g_i . d on the unit circle: at some g_i, or where two rates are equal
+    # (d perpendicular to g_i - g_j)
+    i, j = np.triu_indices(g.shape[0], 1)
+    diff = g[i] - g[j]
+    keep = np.linalg.norm(diff, axis=1) > params.tol
+    perp = _perp(diff[keep])
+    perp = perp / np.linalg.norm(perp, axis=1)[:, None]
+    dirs = np.vstack([g, perp, -perp])
+    rate = np.min(dirs @ g.T, axis=1)
+    best = int(np.argmax(rate))
+    if not -_PINCH_SLACK < rate[best] < _PINCH_RATE:
+        return None  # a wide free wedge (no pinch), or no direction leaves every disc
+    d = dirs[best]
+    reach = 4.0 * float(np.max(space.radii))
+    for step in np.linspace(reach / 64.0, reach, 64):
+        p = s + step * d
+        if float(np.min(space.disc_clearance(p))) < params.clearance:
+            continue
+        if space.bounded and float(np.min(space.bound_clearance(p))) < 0.0:
+            return None
+        if space.segment_clearance(s, p) < -params.tol:
+            continue
+        return p
+    return None
+
+
+def _backed_off(
+    space: FreeSpace, s: FloatArray, exit_point: FloatArray, g: FloatArray, params: PlannerParams
+) -> Plan:
+    """The plan from a pinched start: the straight exit (:func:`pinch_exit`), then the
+    shortest path from the exit point. The exit segment is free, so the exit lies in the
+    start's component of F: a proof of no path from the exit is one from the start."""
+    sub = plan_path(space, exit_point, g, params)
+    stats = {**sub.stats, "backoff": exit_point.tolist()}
+    if sub.status != "path":
+        return replace(sub, start=s.copy(), stats=stats)
+    first = PathPiece("segment", s.copy(), exit_point.copy(), float(np.linalg.norm(exit_point - s)))
+    return replace(
+        sub,
+        start=s.copy(),
+        waypoints=np.vstack([exit_point[None, :], sub.waypoints]),
+        pieces=(first, *sub.pieces),
+        length=sub.length + first.length,
         stats=stats,
     )
 
