@@ -166,8 +166,8 @@ class BalanceDecision:
         (the mover is no vertex of the support polygon), ``"same_side"`` (feasible, Fig.
         3.5), ``"triangle"`` (same region but c_o inside a triangle, Fig. 3.12),
         ``"on_line"`` (both on the split line), ``"others_alone"`` (different regions, the
-        others balance alone, Fig. 3.6), ``"different_sides"`` (different regions and the
-        others cannot).
+        others balance alone, Fig. 3.6; with ``others_first`` in any regions),
+        ``"different_sides"`` (different regions and the others cannot).
     reason
         Human-readable reason when infeasible, else ``None``.
     sign_rob, sign_tar
@@ -224,6 +224,7 @@ def reposition_feasible(
     margin: float = 0.0,
     tol: float = 1e-9,
     labels: Sequence[Any] | None = None,
+    others_first: bool = False,
 ) -> BalanceDecision:
     """The feasibility test of Sec. 3.5 for one healthy robot (Eq. 3.14 + triangle test).
 
@@ -243,6 +244,17 @@ def reposition_feasible(
         Length tolerance of the sign and triangle tests, m.
     labels
         Names of the other supports (for the reason text), e.g. ``"robot 4"``.
+    others_first
+        Beyond the thesis's wording (``motion.escape = "planned"``): apply the second
+        condition of Sec. 3.5 -- the MRS, failed robots included, keeps the object
+        balanced without the mover -- first, whatever the regions (case
+        ``"others_alone"``). It is sufficient on its own: while c_o lies in the hull of
+        the other supports it lies in the hull of every set that contains them, wherever
+        the mover is. The thesis states it only for current and target positions in
+        different regions, so with both in one region and c_o inside a triangle the
+        thesis's test defers a robot whose move cannot tip the object (campaign mission
+        677 of seed 2026: robots 1, 2 and the failed 4, 5 hold c_o 0.39 m deep, robot 3
+        is deferred for good, ``queue_stuck``). Default ``False``: the thesis's order.
 
     Returns
     -------
@@ -277,6 +289,8 @@ def reposition_feasible(
 
     if float(np.linalg.norm(qd - q)) <= tol:
         return BalanceDecision(True, "no_move", None, None, None, None, None, **common)
+    if others_first and others_margin >= margin:
+        return BalanceDecision(True, "others_alone", None, None, None, None, None, **common)
 
     everyone = np.vstack([others, q])
     hull = [int(i) for i in convex_hull(everyone)]

@@ -981,6 +981,9 @@ def reconfigure(
             f"queue {order} must be a permutation of the survivors {sorted(survivors)}"
         )
     rq = RepositionQueue(order)
+    # Beyond the thesis: with the planned escape the balance test of Sec. 3.5 asks first
+    # whether the other supports hold c_o alone (balance.reposition_feasible).
+    planned = motion.escape == "planned"
 
     safety_filter = None
     if safety is not None and safety.enabled:
@@ -1002,7 +1005,9 @@ def reconfigure(
         others = q[others_rows]
         other_labels = [f"robot {ids[j]}" for j in others_rows]
         blocker = _target_blocker(tgt[robot], others, other_labels, iapf.rho_c)
-        decision = reposition_feasible(c_o, q[i], tgt[robot], others, labels=other_labels)
+        decision = reposition_feasible(
+            c_o, q[i], tgt[robot], others, labels=other_labels, others_first=planned
+        )
         if blocker is not None or not decision.feasible:
             reason = decision.reason if not decision.feasible else None
             if reason is None:
