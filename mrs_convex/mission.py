@@ -957,7 +957,8 @@ class _MissionRun:
         c = team.polygon.centroid
         shift = wp.position - c
         standing = [o for o in team.failed_obs if bool(team.polygon.contains(o.position))]
-        others = [o for o in self._all_obstacles() if o not in standing]
+        under = {o.label for o in standing}
+        others = [o for o in self._all_obstacles() if o.label not in under]
         ghosts = np.array([o.position - shift for o in self._all_obstacles()]).reshape(-1, 2)
         ghosts = ghosts[np.asarray(team.polygon.boundary_distance(ghosts)) > -d_r]
         prev = self.waypoints[leg - 1]
