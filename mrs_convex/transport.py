@@ -619,6 +619,8 @@ def transport(
     t_stop: float | None = None,
     dynamics: DynamicsParams | None = None,
     physics: CoSimulation | None = None,
+    v0: ArrayLike | None = None,
+    brake_at_stop: bool = True,
 ) -> TransportResult:
     """Carry the object as one rigid body to ``goal`` (thesis ch. 4).
 
@@ -687,6 +689,12 @@ def transport(
         :class:`~mrs_convex.physics.cosim.CoSimulation`: the leg runs on its MuJoCo state
         source (the controller reads the measured c_o every step) and a fall of the
         object ends the leg (failure ``"object_fell"``).
+    v0
+        Dynamic legs: the MRS's velocity at the start (default rest), m/s -- a leg that
+        goes on after an on-the-move reconfiguration (:mod:`mrs_convex.onthemove`).
+    brake_at_stop
+        Dynamic legs: brake to rest from ``t_stop`` (default) or stop there in motion
+        (``False``: an on-the-move reconfiguration takes over the velocity).
 
     Returns
     -------
@@ -778,6 +786,8 @@ def transport(
         t0=float(t0),
         t_stop=t_stop,
         dynamics=dynamics,
+        v0=None if v0 is None else as_point(v0, "v0"),
+        brake_at_stop=brake_at_stop,
     )
     result = TransportResult.from_trajectory(
         traj,

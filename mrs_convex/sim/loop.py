@@ -239,6 +239,8 @@ def simulate(
     t_stop: float | None = None,
     profile: dict[str, float] | None = None,
     dynamics: DynamicsParams | None = None,
+    v0: FloatArray | None = None,
+    brake_at_stop: bool = True,
 ) -> Trajectory:
     """Run ``controller`` on ``source`` until the goal, ``t_stop``, a failure or the limit.
 
@@ -273,6 +275,13 @@ def simulate(
         Enabled :class:`~mrs_convex.params.DynamicsParams`: velocity state and limits
         (:mod:`mrs_convex.sim.dynamics`); ``controller.carries_object`` says whether the
         friction and ZMP limits apply.
+    v0
+        Dynamic runs: the velocity state at the first row (default rest), m/s; a run that
+        continues a motion (a leg after an on-the-move reconfiguration) starts from it.
+    brake_at_stop
+        Dynamic runs: brake to rest from ``t_stop`` before pausing (default); ``False``
+        stops the run at ``t_stop`` in motion (an on-the-move reconfiguration takes over
+        the velocity state: the last row's state, moving at ``command[-2]``).
 
     Returns
     -------
@@ -301,7 +310,8 @@ def simulate(
         motion_monitors = tuple(mm)
         for m in motion_monitors:
             rec.values[m.name] = []
-    velocity: FloatArray | None = None  # the velocity state (dynamic runs), m/s
+    # the velocity state (dynamic runs), m/s
+    velocity: FloatArray | None = None if v0 is None else np.array(v0, dtype=float)
     if prof is not None:
         for key in PHASES:
             prof.setdefault(key, 0.0)
@@ -336,6 +346,7 @@ def simulate(
         pausing = t_stop is not None and t >= t_stop - 1e-12
         braking = (
             pausing
+            and brake_at_stop
             and model is not None
             and velocity is not None
             and _speed(velocity) > model.rest_speed
@@ -411,8 +422,10 @@ def simulate(
         for m, v in zip(monitors, values, strict=True):
             rec.values[m.name].append(v)
         if model is not None:
-            # A failed run's last row integrates nothing: its sample holds the velocity.
-            applied = velocity if failure is not None else command
+            # A failed run's last row integrates nothing: its sample holds the velocity
+            # (so does a run stopped in motion, which hands its velocity on).
+            held = failure is not None or (status == "stopped" and not brake_at_stop)
+            applied = velocity if held else command
             sample = model.measure(velocity, applied, state.positions, state.centroid)
             rec.dyn.append(sample)
             for mon in motion_monitors:
