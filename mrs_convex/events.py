@@ -34,6 +34,10 @@ EVENT_KINDS: dict[str, str] = {
     "goal_blocked": "a robot's spot at the next waypoint lies in an obstacle's collision "
     "range: the survivors re-form before the leg (beyond the thesis)",
     "failure": "a stage could not complete; detail has the reason",
+    "transition_start": "robots failed on the move: survivors reposition while the object moves",
+    "reposition_start": "a survivor starts repositioning under the moving object (on the move)",
+    "pause_fallback": "on the move was refused (the survivors alone cannot hold the object): pause",
+    "transition_end": "every survivor is on its new spot: the transport goes on (on the move)",
 }
 
 

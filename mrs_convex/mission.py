@@ -14,6 +14,12 @@ It runs the stages of the thesis in order:
    balanced (Sec. 3.3-3.6, Table 3.1 with k_att = 6);
 4. the transport resumes toward the same waypoint.
 
+With ``reconfigure="on_the_move"`` (beyond the thesis, Sec. 6.2; dynamics on) a fault
+that is not at the last waypoint does not pause the object: the failed robots lower and
+stay in the world, and the survivors take their new spots while the object keeps moving
+(:mod:`mrs_convex.onthemove`, a ``"transition"`` stage); the leg then goes on with the
+object's velocity. ``"pause"`` (the default) is the thesis's pause-reconfigure-resume.
+
 The mission succeeds when the centroid reaches the last waypoint within ``goal_tol``
 (default ``2 * motion.goal_tol``). It fails, with the reason in
 :attr:`MissionResult.failure`, when a transport leg is trapped beyond its time limit or
@@ -70,7 +76,11 @@ PACKAGE_DYNAMICS = DynamicsParams()
 FloatArray = NDArray[np.float64]
 
 #: Stage kinds of a mission, in the order they can occur.
-STAGE_KINDS = ("formation", "reconfiguration", "transport")
+STAGE_KINDS = ("formation", "reconfiguration", "transition", "transport")
+
+#: How a mission reconfigures after a fault (``run_mission(..., reconfigure=)``): the
+#: thesis's pause-reconfigure-resume (the default) or on the move (:mod:`.onthemove`).
+RECONFIGURE_MODES = ("pause", "on_the_move")
 
 
 @dataclass(frozen=True)
@@ -457,6 +467,7 @@ def run_mission(
     progress: Callable[[str], None] | None = None,
     dynamics: DynamicsParams | None = PACKAGE_DYNAMICS,
     physics: Any = "none",
+    reconfigure: str = "pause",
 ) -> MissionResult:
     """Run the whole mission of chapter 5: formation, transport legs, faults, reconfiguration.
 
@@ -516,6 +527,14 @@ def run_mission(
         on a MuJoCo state source of one world (the controllers read the object's measured
         pose every step; failed robots are lowered once transport resumes); the result's
         ``physics`` is the :class:`~mrs_convex.physics.cosim.CoSimReport`.
+    reconfigure
+        ``"pause"`` (default; the thesis's and paper_repro's): a fault pauses the leg
+        (the object brakes to rest), the survivors reposition one by one, the leg
+        resumes. ``"on_the_move"`` (needs ``dynamics``; no co-simulation): a fault that is
+        not at the last waypoint starts a transition in which the survivors reposition
+        under the moving object (:func:`mrs_convex.onthemove.transition`); when the
+        survivors alone cannot hold the object's ZMP disc without the failed robots, the
+        object brakes and the pause runs instead (a ``pause_fallback`` event).
 
     Returns
     -------
@@ -531,7 +550,8 @@ def run_mission(
     # The stage modules load cvxpy / qpsolvers: import them only when a mission runs, so
     # that the input types above stay cheap to import (scenario files use them).
     from .formation import solve_formation
-    from .reposition import reconfigure
+    from .onthemove import transition
+    from .reposition import reconfigure as reconfigure_stage
     from .transport import transport
 
     if not isinstance(polygon, ConvexPolygon):
@@ -545,6 +565,20 @@ def run_mission(
     check_type(transport_params, IAPFParams, "transport_params")
     check_type(safety, SafetyParams, "safety")
     check_type(dynamics, DynamicsParams, "dynamics")
+    if reconfigure not in RECONFIGURE_MODES:
+        raise InvalidInputError(
+            f"reconfigure must be one of {list(RECONFIGURE_MODES)}, got {reconfigure!r}"
+        )
+    if reconfigure == "on_the_move" and (dynamics is None or not dynamics.enabled):
+        raise InvalidInputError(
+            "reconfigure = 'on_the_move' needs the dynamic motion model (dynamics on): its "
+            "no-slip bound uses the load of the robots that move with the object"
+        )
+    if reconfigure == "on_the_move" and not (isinstance(physics, str) and physics == "none"):
+        raise InvalidInputError(
+            "reconfigure = 'on_the_move' is not co-simulated yet: use physics='none' (and "
+            "replay the log in MuJoCo)"
+        )
     if progress is not None and not callable(progress):
         raise InvalidInputError(f"progress must be a callable or None, got {progress!r}")
     if formation_kwargs is not None and not isinstance(formation_kwargs, Mapping):
@@ -634,6 +668,7 @@ def run_mission(
         "dynamics": None if dynamics is None else dynamics.as_dict(),
         "goal_tol": tol,
         "max_time": max_time,
+        "reconfigure": reconfigure,
     }
     run = _MissionRun(
         team=team,
@@ -644,7 +679,7 @@ def run_mission(
         events=events,
         notify=notify,
         reconfigure=partial(
-            reconfigure,
+            reconfigure_stage,
             formation=reformation,
             iapf=reposition,
             motion=motion,
@@ -669,6 +704,17 @@ def run_mission(
         else (
             max(transport_params.rho_c, safety.clearance or 0.0),
             reformation.d_r,
+        ),
+        mode=reconfigure,
+        on_the_move=partial(
+            transition,
+            formation=formation,
+            formation_kwargs=fkw or None,
+            reposition=reposition,
+            transport_iapf=transport_params,
+            motion=motion,
+            safety=safety if safety.enabled else SafetyParams(),
+            dynamics=dynamics,
         ),
     )
     run.margins.measure(team.polygon, team.q, obs)
@@ -787,6 +833,8 @@ class _MissionRun:
     robot_radius: float
     max_time: float | None
     physics: Any = None  # physics.cosim.CoSimulation of a co-simulated mission
+    mode: str = "pause"  # RECONFIGURE_MODES
+    on_the_move: Callable[..., Any] | None = None  # onthemove.transition with the parameters
     margins: _Margins = field(default_factory=lambda: _Margins())
     reached_last: bool = False
     goal_fixed: dict[int, bool] = field(default_factory=dict)
@@ -794,6 +842,8 @@ class _MissionRun:
     #: transport's collision range (rho_c, or the filter's clearance when larger) and the
     #: formation's d_r -- or ``None`` (the thesis's mission).
     goal_rule: tuple[float, float] | None = None
+    #: the object's velocity between stages (on the move: legs do not stop at faults), m/s
+    velocity: FloatArray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         self.pending_time = sorted(
@@ -813,13 +863,25 @@ class _MissionRun:
             pos = self.team.position(k).tolist()
             self.events.append(Event("fault", k, self.team.t, detail={"position": pos}))
 
-    def fail_robots(self, robots: Sequence[int], leg: int, where: str) -> Failure | None:
-        """Apply a fault and reconfigure (Sec. 3.1-3.6); a failure record or ``None``."""
+    def fail_robots(
+        self, robots: Sequence[int], leg: int, where: str, heading: int | None = None
+    ) -> Failure | None:
+        """Apply a fault and reconfigure (Sec. 3.1-3.6); a failure record or ``None``.
+
+        ``heading``: the waypoint the object is heading to (on the move), or ``None``.
+        """
         team = self.team
         newly = [k for k in robots if k in team.ids]
         if not newly:
             return None
         survivors = [k for k in team.ids if k not in newly]
+        if self.mode == "on_the_move" and heading is not None and len(survivors) >= 3:
+            done = self._on_the_move(newly, survivors, heading, where)
+            if done is not False:
+                return done  # type: ignore[return-value]
+            why = self._brake_to_rest(heading)
+            if why is not None:
+                return why
         if len(survivors) < 3:
             self._fault_events(newly)
             team.bury(newly, self.robot_radius)
@@ -879,6 +941,90 @@ class _MissionRun:
             )
         return None
 
+    def _on_the_move(
+        self, newly: list[int], survivors: list[int], heading: int, where: str
+    ) -> Failure | bool | None:
+        """The on-the-move transition (:mod:`.onthemove`); ``False``: refused (pause)."""
+        from .onthemove import can_hold, zmp_radius
+
+        team = self.team
+        dyn = self.on_the_move.keywords["dynamics"]  # type: ignore[union-attr]
+        rel = team.q[[team.ids.index(k) for k in survivors]] - team.polygon.centroid
+        radius = zmp_radius(dyn) + dyn.zmp_margin
+        if not can_hold(rel, radius):
+            self.events.append(
+                Event(
+                    "pause_fallback",
+                    "mrs",
+                    team.t,
+                    by=tuple(f"robot {k}" for k in newly),
+                    detail={
+                        "reason": f"the survivors alone do not hold the ZMP disc (radius "
+                        f"{radius:.3f} m) about the centroid without robots {newly}",
+                        "where": where,
+                    },
+                )
+            )
+            logger.info("on the move refused at %s: pausing", where)
+            return False
+        self.notify(f"on-the-move reconfiguration at {where}: robots {newly} failed")
+        res = self.on_the_move(  # type: ignore[misc]
+            team.polygon,
+            team.q,
+            list(team.ids),
+            newly,
+            self.waypoints[heading].position,
+            self._all_obstacles(),
+            v0=self.velocity,
+            t0=team.t,
+        )
+        t1 = _end_time(res, team.t)
+        self.stages.append(
+            MissionStage("transition", heading, team.t, t1, res, tuple(survivors), where)
+        )
+        self.events.extend(res.events)
+        self.margins.update(res)
+        team.bury(newly, self.robot_radius)
+        team.keep(survivors, res.final_robots)
+        team.polygon = res.final_polygon
+        team.t = t1
+        self.velocity = np.array(res.final_velocity, dtype=float)
+        if not res.success:
+            return _wrap(
+                res.failure_record,
+                f"on-the-move reconfiguration at {where} failed: {res.failure}",
+                f"transition at {where}",
+                t1,
+            )
+        return None
+
+    def _brake_to_rest(self, heading: int) -> Failure | None:
+        """Before a pause from motion: a leg that only brakes to rest (dynamics)."""
+        if float(np.linalg.norm(self.velocity)) == 0.0:
+            return None
+        team = self.team
+        tr = self.transport(
+            team.polygon,
+            team.q,
+            self.waypoints[heading].position,
+            self._all_obstacles(),
+            robot_ids=list(team.ids),
+            t0=team.t,
+            t_stop=team.t,
+            v0=self.velocity,
+        )
+        t1 = _end_time(tr, team.t)
+        self.stages.append(MissionStage("transport", heading, team.t, t1, tr, tuple(team.ids)))
+        self.events.extend(tr.events)
+        self.margins.update(tr)
+        team.polygon = tr.final_polygon
+        team.q = np.array(tr.final_robots, dtype=float)
+        team.t = t1
+        self.velocity = np.zeros(2)
+        if tr.success or _paused(tr):
+            return None
+        return _wrap(tr.failure_record, f"braking failed: {tr.failure}", "transport", t1)
+
     def _slipped(self, stage: str, where: str | None = None) -> Failure | None:
         """Co-simulated: can the next stage start from the measured object (or ``None``)."""
         if self.physics is None:
@@ -890,11 +1036,11 @@ class _MissionRun:
         label = stage if where is None else f"{stage} at {where}"
         return replace(why, stage=label)
 
-    def apply_time_faults(self, leg: int) -> Failure | None:
+    def apply_time_faults(self, leg: int, heading: int | None = None) -> Failure | None:
         """Faults whose time has come (a time inside a stage acts when it ends)."""
         while self.pending_time and float(self.pending_time[0].at_time) <= self.team.t + 1e-12:  # type: ignore[arg-type]
             f = self.pending_time.pop(0)
-            why = self.fail_robots(f.robots, leg, f"t = {float(f.at_time):.3f} s")  # type: ignore[arg-type]
+            why = self.fail_robots(f.robots, leg, f"t = {float(f.at_time):.3f} s", heading)  # type: ignore[arg-type]
             if why:
                 return why
         return None
@@ -1050,6 +1196,7 @@ class _MissionRun:
             slipped = self._slipped(name)
             if slipped is not None:
                 return slipped
+            moving = self.mode == "on_the_move"
             tr = self.transport(
                 team.polygon,
                 team.q,
@@ -1058,7 +1205,15 @@ class _MissionRun:
                 robot_ids=list(team.ids),
                 t0=team.t,
                 t_stop=t_stop,
+                **({"v0": self.velocity, "brake_at_stop": False} if moving else {}),
             )
+            if moving:  # the velocity state at the last row (a stopped leg moves on)
+                cmd = np.asarray(tr.command, dtype=float)
+                self.velocity = (
+                    cmd[-2].copy()
+                    if tr.stopped and cmd.shape[0] >= 2
+                    else (self.velocity if tr.stopped else np.zeros(2))
+                )
             t1 = _end_time(tr, team.t)
             self.stages.append(MissionStage("transport", leg, team.t, t1, tr, tuple(team.ids)))
             self.events.extend(tr.events)
@@ -1081,7 +1236,7 @@ class _MissionRun:
                     )
                 return None
             if _paused(tr):
-                why = self.apply_time_faults(leg)
+                why = self.apply_time_faults(leg, heading=leg)
                 if why is not None:
                     return why
                 if max_time is not None and team.t >= max_time - 1e-12:
@@ -1096,21 +1251,24 @@ class _MissionRun:
             [k for f in self.by_waypoint.get(0, []) for k in f.robots],
             0,
             f"waypoint {wps[0].label}",
+            1,
         )
         if failure is None:
-            failure = self.apply_time_faults(0)
+            failure = self.apply_time_faults(0, 1)
         for leg in range(1, len(wps)):
             if failure is not None:
                 break
             failure = self.transport_leg(leg)
+            nxt = leg + 1 if leg + 1 < len(wps) else None
             if failure is None:
                 failure = self.fail_robots(
                     [k for f in self.by_waypoint.get(leg, []) for k in f.robots],
                     leg,
                     f"waypoint {wps[leg].label}",
+                    nxt,
                 )
             if failure is None:
-                failure = self.apply_time_faults(leg)
+                failure = self.apply_time_faults(leg, nxt)
             if failure is None and leg == len(wps) - 1:
                 self.reached_last = True
         return failure

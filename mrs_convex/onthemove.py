@@ -1,0 +1,1133 @@
+r"""Reconfiguration on the move: survivors take their new spots while the object keeps
+moving (beyond the thesis: Sec. 6.2, "reconfiguration ... without mission suspension").
+
+The thesis pauses the transport at a severe fault, repositions the survivors one by one
+under the still object (Sec. 3.5-3.6) and resumes (ch. 4). :func:`transition` replaces
+the pause by a *transitional formation*: the object keeps moving toward its waypoint
+while the survivors reposition under it. ``run_mission(..., reconfigure="on_the_move")``
+runs it (``"pause"``, the thesis's sequence, stays the default of the package and of
+``paper_repro``).
+
+The model
+---------
+* **A failed robot** stops where it is (its drives fail) and lowers at once: it no
+  longer supports the object and becomes an obstacle ``"robot k"`` *fixed in the world*.
+  The object passes over it (obstacles are lower than the object, Sec. 3.3); the
+  survivors must keep ``rho`` (the safety clearance, default rho_c) from it. (A stopped
+  robot that kept supporting a moving object would drag it by friction; lowering is the
+  only model in which the fault does not brake the object.)
+* **New spots** come from Eq. 3.2 in the object's frame with the failed robots excluded
+  (they do not stay under the object, so Eq. 3.1 has nothing to keep clear of), assigned
+  by the Hungarian method (Eq. 3.3-3.4). Positions below are relative to c_o.
+* **Carriers and movers.** A survivor that is not repositioning moves with the object
+  (no slip): it *carries*. The survivor that repositions (the *mover*) slides under the
+  object without friction and still supports it (the thesis's assumption; PHYSICS.md
+  item 5): it carries load but transmits no horizontal force. So the horizontal force
+  that accelerates the object comes only from the carriers.
+* **No slip with the carriers' load (the bound).** Let n_i >= 0 be the normalised normal
+  loads (sum 1). Vertical and moment equilibrium of the object under a horizontal
+  acceleration a (height h of the centre of mass, ZMP z = c_o - (h/g) a) read
+  sum_i n_i p_i = z, i.e. the loads are a convex combination of the supports that
+  reproduces the ZMP. With more than three supports this is indeterminate; the movers'
+  share is at most
+
+  .. math::
+      \lambda^* = \max \sum_{j \in M} n_j \quad\text{s.t.}\quad n \ge 0,\ \sum_i n_i = 1,
+      \ \sum_i n_i p_i \in Z,\ p_j \in B_j\ (j \in M),
+
+  where Z is the regular K-gon circumscribing the disc of radius rho_z = h eta mu
+  about c_o (every ZMP the limit below allows: |a| <= eta mu g) and B_j a box of
+  half-size ``box`` about the mover's position (every position it reaches before the
+  bound is recomputed). With y_j = n_j p_j the constraint p_j in B_j is linear
+  (lo n_j <= y_j <= hi n_j), so lambda* is a small LP (``scipy.optimize.linprog``,
+  :func:`mover_load_bound`). The carriers then hold at least (1 - lambda*) m g, their
+  friction at most mu (1 - lambda*) m g, and the object cannot slip on them if
+
+  .. math:: \|a\| \le \eta\, \mu\, g\, \phi, \qquad \phi = 1 - \lambda^*,
+
+  (with f_i = m a n_i / sum_C n the friction each carrier needs is within its cone).
+  The yaw moment of the friction forces is not part of the bound (the MuJoCo replay
+  measures the yaw).
+* **Balance (ZMP) with a moving support.** Every ZMP the object can have lies within
+  rho_z phi of c_o; the mover is kept where the disc of radius
+  r_d = rho_z phi + delta (delta = ``DynamicsParams.zmp_margin``) stays inside the hull
+  of all supports. For each vertex z_k of the K-gon circumscribing that disc outside
+  conv(others), "z_k in conv(others + p)" is a cone in p (Sec. 3.5 made exact,
+  :func:`geometry.balance_halfplanes`); their intersection is convex, so a straight
+  segment between two admissible positions is admissible and the rows are linear.
+
+Control (one QP per step)
+-------------------------
+Decision vector x = (v, w): the object's next velocity (= the carriers') and the mover's
+next world velocity. Nominal: v_nom = F_object of Eq. 4.1-4.3 (carriers, toward the
+waypoint; environment obstacles and failed robots repel), capped by the braking envelope
+sqrt(2 a_env d); w_nom = v_nom + u_rel with u_rel the mover's IAPF (Eq. 3.11) in the
+object's frame (obstacles: the other survivors, the failed robots and the environment
+obstacles, all relative to c_o), also capped by an envelope. Rows, all linear in x
+(the safety filter's machinery, :meth:`SafetyFilter._run_dynamic`):
+
+* friction polygon |a_v| <= eta mu g phi (and the drive limit when smaller); ZMP rows of
+  the hull of the current supports (:class:`~mrs_convex.barriers.ZmpLimit`);
+* the mover's drive polygon |a_w| <= a_drive (world acceleration);
+* braking-aware barriers (:class:`~mrs_convex.barriers.BrakingBarrier`): carriers and
+  mover clear of environment obstacles and failed robots (world-fixed), the mover clear
+  of every carrier (relative rows, Jacobian (-g, g)), the mover inside the object
+  (keep-in in the object's frame) and inside the ZMP-disc cone above.
+
+When no command satisfies every row the filter brakes both along their velocities
+(status ``"brake"``; never an unchecked command).
+
+The order (Sec. 3.6 generalised to a moving object)
+---------------------------------------------------
+One mover at a time. Survivors already on their spot (within ``goal_tol``) do not move.
+The queue puts first the survivors that lie ahead of a failed robot's sweep (the failed
+robot moves through the object's frame along -v; a survivor within ``rho + 0.1`` m of
+that ray must leave it or the object must steer around), nearest first, then the others
+in increasing thesis number. The robot at the head moves if both its current position
+and its spot satisfy the ZMP-disc cone of the others (so the straight move is balanced,
+the thesis's test with the dynamic margin) and no other robot stands within rho_c of its
+spot; else it is deferred and the next one tries. A mover is done when it is within
+``goal_tol`` of its spot and moves with the object (relative speed <= a_b dt); it then
+carries (its velocity becomes the object's: a change of at most a_b dt, like the
+kernel's final stop). The transition ends when every survivor is on its spot; the
+transport leg then continues with the object's velocity (``transport(..., v0=)``).
+A queue in which no waiting robot may move fails with kind ``"queue_stuck"``.
+
+What is not done: several movers at once, the temporary targets of Sec. 3.4 for a
+trapped mover (a trapped mover runs into ``motion.max_time``), the kinematic model
+(on the move needs ``dynamics``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .assignment import assign_targets
+from .balance import support_margin
+from .barriers import AccelerationPolygon, Barrier, RowFamily, Rows, ZmpLimit, polygon_directions
+from .events import Event, Failure
+from .exceptions import InvalidInputError
+from .geometry import ConvexPolygon, Obstacle, balance_halfplanes, convex_hull, obstacle_array
+from .iapf import robot_forces, transport_forces
+from .params import DynamicsParams, FormationParams, IAPFParams, MotionParams, SafetyParams
+from .sim.loop import Command, State, simulate
+from .sim.monitors import Balance, Boundary, Clearance, Monitor
+from .sim.trajectory import Trajectory, Violation
+from .util import finite_or_none, jsonable, obstacle_dict
+
+__all__ = [
+    "RECONFIGURE_MODES",
+    "TransitionController",
+    "TransitionResult",
+    "can_hold",
+    "mover_load_bound",
+    "transition",
+    "zmp_disc_rows",
+]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: The mission's reconfiguration modes: the thesis's pause-reconfigure-resume, or on the move.
+RECONFIGURE_MODES = ("pause", "on_the_move")
+
+#: Sides of the K-gons that enclose the ZMP disc (load bound and balance cones).
+ZMP_SIDES = 8
+#: Half-size of the box about the mover in which the load bound holds, m.
+LOAD_BOX = 0.1
+_TOL = 1e-9
+#: Distance to the spot below which the mover's desired speed is the braking envelope, m.
+APPROACH = 0.2
+
+
+# ---------------------------------------------------------------------------------------
+# the bounds
+# ---------------------------------------------------------------------------------------
+def zmp_radius(dynamics: DynamicsParams) -> float:
+    """rho_z = h eta mu: how far the ZMP can move from c_o under |a| <= eta mu g, m."""
+    return dynamics.com_height * dynamics.eta * dynamics.mu
+
+
+def mover_load_bound(
+    others: FloatArray, boxes: Sequence[tuple[FloatArray, FloatArray]], rho_z: float
+) -> float:
+    r"""lambda*: the largest share of the object's weight the movers can carry (module doc).
+
+    Parameters
+    ----------
+    others
+        (s, 2) the carriers relative to c_o, m.
+    boxes
+        Per mover, (lo, hi) corners of the box its position stays in (relative), m.
+    rho_z
+        Radius of the disc of ZMPs about c_o, m (the K-gon circumscribes it).
+
+    Returns
+    -------
+    float
+        lambda* in [0, 1] (1 if the LP fails: no force can then be relied on).
+    """
+    from scipy.optimize import linprog  # scipy is a dependency; lazily (import time)
+
+    s, m = others.shape[0], len(boxes)
+    nv = s + 3 * m  # n_others, then per mover (n_j, y_jx, y_jy)
+    cost = np.zeros(nv)
+    a_eq = np.zeros((1, nv))
+    a_eq[0, :s] = 1.0
+    rows: list[FloatArray] = []
+    rhs: list[float] = []
+    for j, (lo, hi) in enumerate(boxes):
+        col = s + 3 * j
+        cost[col] = -1.0
+        a_eq[0, col] = 1.0
+        for d in range(2):  # lo n_j <= y_j <= hi n_j
+            r = np.zeros(nv)
+            r[col + 1 + d], r[col] = 1.0, -float(hi[d])
+            rows.append(r)
+            rhs.append(0.0)
+            r = np.zeros(nv)
+            r[col + 1 + d], r[col] = -1.0, float(lo[d])
+            rows.append(r)
+            rhs.append(0.0)
+    for c in polygon_directions(ZMP_SIDES):  # c_k^T (sum n_i p_i) <= rho_z
+        r = np.zeros(nv)
+        r[:s] = others @ c
+        for j in range(m):
+            r[s + 3 * j + 1 : s + 3 * j + 3] = c
+        rows.append(r)
+        rhs.append(rho_z)
+    bounds = [(0.0, None)] * s
+    for _ in range(m):
+        bounds += [(0.0, None), (None, None), (None, None)]
+    res = linprog(
+        cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=a_eq, b_eq=[1.0],
+        bounds=bounds, method="highs",
+    )  # fmt: skip
+    if res.status != 0:
+        return 1.0
+    return float(min(1.0, max(0.0, -res.fun)))
+
+
+def _disc_vertices(radius: float) -> FloatArray:
+    """Vertices of the K-gon circumscribing the disc of ``radius`` about the origin."""
+    k = ZMP_SIDES
+    ang = 2.0 * np.pi * (np.arange(k) + 0.5) / k
+    return (radius / math.cos(math.pi / k)) * np.column_stack([np.cos(ang), np.sin(ang)])
+
+
+def zmp_disc_rows(others: FloatArray, radius: float, reach: float) -> tuple[FloatArray, FloatArray]:
+    """Where one mover may stand so that the disc of ``radius`` about c_o stays supported.
+
+    ``normals @ p >= offsets`` (p relative to c_o): for every vertex z_k of the K-gon
+    circumscribing the disc that conv(``others``) does not hold, the two half-planes of
+    :func:`geometry.balance_halfplanes` (z_k in conv(others + p)). An empty set of rows:
+    the others hold the disc alone.
+    """
+    normals: list[FloatArray] = []
+    offsets: list[FloatArray] = []
+    for z in _disc_vertices(radius):
+        hp = balance_halfplanes(z, others, margin=0.0, reach=reach)
+        if hp is not None:
+            normals.append(hp[0])
+            offsets.append(hp[1])
+    if not normals:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.concatenate(normals), np.concatenate(offsets)
+
+
+def can_hold(supports: FloatArray, radius: float) -> bool:
+    """Whether ``supports`` (relative to c_o) hold the disc of ``radius`` about c_o."""
+    return support_margin(np.zeros(2), supports) >= radius - _TOL
+
+
+# ---------------------------------------------------------------------------------------
+# QP rows on x = (v, w)
+# ---------------------------------------------------------------------------------------
+class _Linear(Barrier):
+    """Barriers with a given value h (m,) and Jacobian J (m, 4) on x = (v, w)."""
+
+    box_factor = 2.0
+    kind = "on-the-move"
+
+    def __init__(self, h: FloatArray, jac: FloatArray, labels: Sequence[str]) -> None:
+        self.h = h
+        self.jac = jac
+        self.labels = list(labels)
+
+    def compute_barrier(self) -> FloatArray:
+        return self.h
+
+    def compute_jacobian(self, rows: NDArray[np.intp], nv: int) -> FloatArray:
+        return self.jac[rows]
+
+    def label(self, row: int) -> str:
+        return self.labels[row]
+
+
+class _Given(RowFamily):
+    """Limit rows computed elsewhere (``sides`` for the filter's facet generation)."""
+
+    kind = "acceleration"
+
+    def __init__(self, rows: Rows, sides: int = 0) -> None:
+        self.rows = rows
+        self.sides = sides
+
+    def qp_rows(self, nv: int, rate: float, h_max: float) -> Rows:
+        return self.rows
+
+
+def _pad(rows: Rows, block: int) -> Rows:
+    a = np.zeros((rows.A.shape[0], 4))
+    a[:, 2 * block : 2 * block + 2] = rows.A[:, :2]
+    return Rows(a, rows.b, rows.h, rows.label)
+
+
+def _clear(points: FloatArray, obstacles: FloatArray, rho: float) -> tuple[FloatArray, FloatArray]:
+    diff = points[:, None, :] - obstacles[None, :, :]
+    dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    g = diff / np.maximum(dist, 1e-12)[:, :, None]
+    return (dist - rho).ravel(), g.reshape(-1, 2)
+
+
+# ---------------------------------------------------------------------------------------
+# the controller and its state source
+# ---------------------------------------------------------------------------------------
+@dataclass
+class _Move:
+    robot: int
+    t_start: float
+    start: FloatArray
+    target: FloatArray
+    phi: float
+    t_end: float | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "robot": self.robot,
+            "t_start": round(self.t_start, 6),
+            "t_end": None if self.t_end is None else round(self.t_end, 6),
+            "start": self.start.tolist(),
+            "target": self.target.tolist(),
+            "phi": self.phi,
+        }
+
+
+class _Source:
+    """The object and the survivors: c += v dt; the mover slides, p_m += u dt (x = (v, u))."""
+
+    def __init__(self, centroid: FloatArray, rel: FloatArray, v0: FloatArray) -> None:
+        self.c = np.array(centroid, dtype=float)
+        self.rel = np.array(rel, dtype=float)
+        self.v = np.array(v0, dtype=float)
+        self.u = np.zeros(2)  # the mover's velocity relative to the object
+        self.mover: int | None = None  # row of the mover
+
+    def state(self) -> State:
+        return State(self.c + self.rel, self.c.copy())
+
+    def advance(self, command: FloatArray, dt: float) -> None:
+        x = np.asarray(command, dtype=float).reshape(4)
+        self.v, self.u = x[:2].copy(), x[2:].copy()
+        self.c = self.c + self.v * dt
+        if self.mover is not None:
+            self.rel[self.mover] += self.u * dt
+        else:
+            self.u = np.zeros(2)
+
+
+class _Progress(Monitor):
+    """Fatal when the queue is stuck (kind ``queue_stuck``); the value is 0 or -1."""
+
+    name = "queue"
+    kind = "queue_stuck"
+
+    def __init__(self, ctrl: TransitionController) -> None:
+        super().__init__(0.0, fatal=True, tol=0.5)
+        self.ctrl = ctrl
+
+    def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
+        return -1.0 if self.ctrl.stuck else 0.0
+
+    def explain(
+        self, positions: FloatArray, centroid: FloatArray, t: float | None = None
+    ) -> tuple[Any, tuple[str, ...], str]:
+        blocked = "; ".join(f"robot {k}: {why}" for k, why in self.ctrl.blocked.items())
+        return None, (), f"no waiting robot can reposition on the move (Sec. 3.6): {blocked}"
+
+
+class _PairClearance(Monitor):
+    """Smallest centre distance between two survivors, m (limit rho_c)."""
+
+    name = "robot_clearance"
+    kind = "collision"
+
+    def __init__(self, ids: Sequence[int], limit: float) -> None:
+        super().__init__(limit, fatal=True, tol=1e-9)
+        self.ids = list(ids)
+        self.iu = np.triu_indices(len(self.ids), 1)
+
+    def _d(self, positions: FloatArray) -> FloatArray:
+        diff = positions[self.iu[0]] - positions[self.iu[1]]
+        return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+
+    def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
+        return float(self._d(positions).min())
+
+    def explain(
+        self, positions: FloatArray, centroid: FloatArray, t: float | None = None
+    ) -> tuple[Any, tuple[str, ...], str]:
+        d = self._d(positions)
+        k = int(np.argmin(d))
+        a, b = self.ids[self.iu[0][k]], self.ids[self.iu[1][k]]
+        return a, (f"robot {b}",), f"collision: robots {a} and {b} at {d[k]:.4f} m"
+
+
+class TransitionController:
+    """The on-the-move transition (module docstring): a ``sim.Controller``.
+
+    ``point`` is the transition's progress (0 when every survivor is on its spot, else
+    1 + the distance the current mover has left), so the kernel's reaching condition at
+    the goal (0, 0) ends the run; ``command`` does the queue bookkeeping and returns the
+    nominal x = (v_nom, w_nom); ``filter`` solves the QP.
+    """
+
+    robot = "mrs"
+    carries_object = True
+
+    def __init__(
+        self,
+        source: _Source,
+        polygon_rel: ConvexPolygon,
+        ids: Sequence[int],
+        spots: FloatArray,
+        goal: FloatArray,
+        env: FloatArray,
+        failed: FloatArray,
+        failed_labels: Sequence[str],
+        *,
+        transport_iapf: IAPFParams,
+        reposition_iapf: IAPFParams,
+        motion: MotionParams,
+        safety: SafetyParams,
+        dynamics: DynamicsParams,
+        t0: float,
+        rho: float,
+    ) -> None:
+        self.src = source
+        self.polygon = polygon_rel
+        self.robot_ids = tuple(ids)
+        self.spots = np.array(spots, dtype=float)
+        self.goal = np.array(goal, dtype=float)
+        self.env = env
+        self.failed = failed
+        self.failed_labels = list(failed_labels)
+        self.world_obs = np.vstack([env, failed]) if failed.size else env
+        self.tiapf, self.riapf = transport_iapf, reposition_iapf
+        self.motion, self.safety, self.dyn = motion, safety, dynamics
+        self.dt = motion.dt
+        self.t0, self.k = float(t0), 0
+        self.rho = float(rho)
+        self.rho_z = zmp_radius(dynamics)
+        self.reach = polygon_rel.diameter
+        self.a_drive_in = dynamics.drive_accel * math.cos(math.pi / dynamics.polygon_sides)
+        self.events: list[Event] = []
+        self.moves: list[_Move] = []
+        n = len(ids)
+        todo = np.linalg.norm(self.src.rel - self.spots, axis=1) > motion.goal_tol
+        self.pending = [i for i in range(n) if todo[i]]
+        self.blocked: dict[int, str] = {}
+        self.stuck = False
+        self.phi = 1.0
+        self._box: tuple[FloatArray, FloatArray] | None = None
+        self._cone: tuple[FloatArray, FloatArray] | None = None
+        self.samples: list[tuple[float, ...]] = []  # per filtered step
+        self._hull_key: bytes | None = None
+        self._hull_val: tuple[tuple[FloatArray, FloatArray] | None, float] = (None, -math.inf)
+
+    # -- helpers ------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.t0 + self.k * self.dt
+
+    def _others(self, row: int) -> FloatArray:
+        return np.delete(self.src.rel, row, axis=0)
+
+    def _radius(self, phi: float) -> float:
+        return self.rho_z * phi + self.dyn.zmp_margin
+
+    def _order(self) -> list[int]:
+        """Sec. 3.6 generalised: survivors ahead of a failed robot's sweep first."""
+        v = self.src.v
+        sp = float(np.linalg.norm(v))
+        d = v / sp if sp > 1e-9 else self.goal - self.src.c
+        nd = float(np.linalg.norm(d))
+        d = d / nd if nd > 1e-9 else np.array([1.0, 0.0])
+        frel = self.failed - self.src.c
+        key: dict[int, tuple[int, float, int]] = {}
+        for i in self.pending:
+            best = math.inf
+            for f in frel:
+                r = self.src.rel[i] - f
+                along = -float(r @ d)  # the failed robot moves along -d in this frame
+                perp = abs(float(r[0] * d[1] - r[1] * d[0]))
+                if along >= 0 and perp < self.rho + 0.1:
+                    best = min(best, along)
+            key[i] = (
+                (0, best, self.robot_ids[i]) if math.isfinite(best) else (1, 0.0, self.robot_ids[i])
+            )
+        return sorted(self.pending, key=lambda i: key[i])
+
+    def _bound(self, row: int) -> float:
+        p = self.src.rel[row]
+        lo, hi = p - LOAD_BOX, p + LOAD_BOX
+        lam = mover_load_bound(self._others(row), [(lo, hi)], self.rho_z)
+        self._box = (lo, hi)
+        return 1.0 - lam
+
+    def _start_next(self) -> None:
+        self.blocked = {}
+        for i in self._order():
+            k = self.robot_ids[i]
+            others = self._others(i)
+            d_spot = np.linalg.norm(others - self.spots[i], axis=1)
+            if d_spot.size and float(d_spot.min()) < self.riapf.rho_c:
+                self.blocked[k] = "its spot is occupied (within rho_c)"
+                continue
+            phi = self._bound(i)
+            if phi <= 0.05:
+                self.blocked[k] = f"it would carry almost all the load (phi = {phi:.3f})"
+                continue
+            normals, offsets = zmp_disc_rows(others, self._radius(phi), self.reach)
+            ok_now = normals.shape[0] == 0 or bool(
+                np.all(normals @ self.src.rel[i] >= offsets - 1e-9)
+            )
+            ok_to = normals.shape[0] == 0 or bool(np.all(normals @ self.spots[i] >= offsets))
+            if not (ok_now and ok_to):
+                self.blocked[k] = (
+                    "the others would not hold the ZMP disc "
+                    f"(r = {self._radius(phi):.3f} m) with it at its "
+                    + ("position" if not ok_now else "spot")
+                )
+                self.events.append(Event("deferred", k, self.t, detail={"reason": self.blocked[k]}))
+                continue
+            self.src.mover = i
+            self.src.u = np.zeros(2)
+            self.phi = phi
+            self._cone = (normals, offsets)
+            self.pending.remove(i)
+            self.moves.append(_Move(k, self.t, self.src.rel[i].copy(), self.spots[i].copy(), phi))
+            self.events.append(
+                Event(
+                    "reposition_start",
+                    k,
+                    self.t,
+                    detail={
+                        "start": self.src.rel[i].tolist(),
+                        "target": self.spots[i].tolist(),
+                        "phi": phi,
+                        "object_speed": float(np.linalg.norm(self.src.v)),
+                    },
+                )
+            )
+            return
+        if self.pending:
+            self.stuck = True
+
+    def _bookkeeping(self) -> None:
+        m = self.src.mover
+        if m is not None:
+            err = float(np.linalg.norm(self.src.rel[m] - self.spots[m]))
+            rel_speed = float(np.linalg.norm(self.src.u))
+            if err <= self.motion.goal_tol and rel_speed <= self._a_b() * self.dt:
+                k = self.robot_ids[m]
+                self.moves[-1].t_end = self.t
+                self.events.append(
+                    Event(
+                        "reached",
+                        k,
+                        self.t,
+                        detail={"position": self.src.rel[m].tolist(), "error": err},
+                    )
+                )
+                self.src.mover = None
+                self.src.u = np.zeros(2)
+                self.phi = 1.0
+                self._cone = None
+            elif self._box is not None:
+                lo, hi = self._box
+                p = self.src.rel[m]
+                step = math.sqrt(2.0) * self.riapf.v_max * self.dt * 2.0
+                if np.any(p - step < lo) or np.any(p + step > hi):
+                    # a bound for the new box; never above the one the cone was built
+                    # for (its disc radius rho_z phi_0 + delta must cover rho_z phi)
+                    self.phi = min(self.moves[-1].phi, self._bound(m))
+        if self.src.mover is None and self.pending and not self.stuck:
+            self._start_next()
+
+    def _a_obj(self) -> float:
+        d = self.dyn
+        return min(d.friction_accel * self.phi, d.drive_accel)
+
+    def _a_b(self) -> float:
+        return min(
+            self._a_obj() * math.cos(math.pi / self.dyn.polygon_sides), 0.5 * self.a_drive_in
+        )
+
+    # -- sim.Controller ---------------------------------------------------------------------
+    def point(self, state: State) -> FloatArray:
+        m = self.src.mover
+        if m is None and not self.pending:
+            return np.zeros(2)
+        left = 0.0 if m is None else float(np.linalg.norm(self.src.rel[m] - self.spots[m]))
+        return np.array([1.0 + left, 0.0])
+
+    def command(self, state: State, goal: FloatArray) -> Command:
+        self._bookkeeping()
+        self.k += 1
+        c = self.src.c
+        m = self.src.mover
+        carriers = [i for i in range(len(self.robot_ids)) if i != m]
+        qc = c + self.src.rel[carriers]
+        f = transport_forces(c, self.goal, qc, self.world_obs, self.tiapf)
+        v_nom = f.command
+        a_env = 0.5 * self._a_b()
+        dist = float(np.linalg.norm(self.goal - c))
+        cap = math.sqrt(2.0 * a_env * dist)
+        sp = float(np.linalg.norm(v_nom))
+        if sp > cap:
+            v_nom = v_nom * (cap / sp)
+        u_rel = np.zeros(2)
+        if m is not None:
+            p = self.src.rel[m]
+            obs = np.vstack([self._others(m), self.world_obs - c])
+            rf = robot_forces(p, self.spots[m], self.polygon, obs, self.riapf, np.zeros(2))
+            u_rel = rf.command
+            # relative envelope: the mover brakes relative to the object with what the
+            # drive leaves beside the object's acceleration
+            a_rel = 0.5 * max(self.a_drive_in - self._a_b(), self._a_b())  # half of kappa a_b
+            d_m = float(np.linalg.norm(self.spots[m] - p))
+            cap_m = math.sqrt(2.0 * a_rel * d_m)
+            su = float(np.linalg.norm(u_rel))
+            if su > cap_m:
+                u_rel = u_rel * (cap_m / su)
+            elif d_m < APPROACH and su > 1e-12:
+                # the final approach follows the envelope: the attraction k_att d falls
+                # below it near the spot (an exponential tail of ~1 s per move)
+                u_rel = u_rel * (cap_m / su)
+        nominal = np.concatenate([v_nom, u_rel])
+        return Command(nominal, nominal.copy(), {"att": f.att, "u_rel": u_rel})
+
+    def _hull_rows(self) -> tuple[ConvexPolygon | None, float]:
+        """The support hull (relative to c_o) and c_o's depth in it, cached on the supports."""
+        rel = self.src.rel
+        key = rel.tobytes()
+        if key != self._hull_key:
+            val: tuple[FloatArray, FloatArray] | None = None
+            idx = convex_hull(rel)
+            if idx.size >= 3:
+                h = rel[idx]  # counter-clockwise (geometry.convex_hull)
+                e = np.roll(h, -1, axis=0) - h
+                ln = np.sqrt(np.einsum("ij,ij->i", e, e))
+                if float(ln.min()) > 1e-9:
+                    normals = np.column_stack([-e[:, 1], e[:, 0]]) / ln[:, None]
+                    depth = -np.einsum("ij,ij->i", normals, h)  # of c_o (the origin)
+                    val = (normals, depth)
+            if val is not None and float(val[1].min()) >= 0.0:
+                bal = float(val[1].min())
+            else:
+                bal = support_margin(np.zeros(2), rel)
+            self._hull_key = key
+            self._hull_val = (val, bal)
+        return self._hull_val
+
+    def filter(self, safety: Any, state: State, nominal: FloatArray, **dynamic: Any) -> Any:
+        """One QP on x = (v, u): the object's next velocity and the mover's relative one.
+
+        The mover's world velocity is w = v + u. Rows (all linear in x): the friction
+        polygon on v (radius eta mu g phi, or the drive when smaller), the ZMP rows of the
+        current support hull on v, the mover's drive polygon on v + u; braking-aware
+        barriers: carriers clear of world-fixed obstacles (Jacobian (g, 0)), the mover
+        clear of them ((g, g): its world displacement is the sum of both braking paths),
+        clear of every carrier, inside the object and inside the ZMP-disc cone ((0, g):
+        relative rows). The braking policy brakes v and u each at a_b <= the object's
+        inradius, the ZMP braking limit and half the drive inradius (so the mover's world
+        braking v + u stays within its drive); a step may change u by at most
+        dt (a_drive + R_obj).
+        """
+        import time
+
+        t_start = time.perf_counter()
+        src, dyn, dt = self.src, self.dyn, self.dt
+        c = src.c
+        m = src.mover
+        n = len(self.robot_ids)
+        carriers = [i for i in range(n) if i != m]
+        sides = dyn.polygon_sides
+        r_obj = min(dyn.friction_accel * self.phi, dyn.drive_accel)
+        obj_poly = AccelerationPolygon(src.v[None, :], r_obj, sides, dt, "friction")
+        drv = AccelerationPolygon((src.v + src.u)[None, :], dyn.drive_accel, sides, dt, "drive")
+        a_b = min(obj_poly.inradius, 0.5 * drv.inradius)
+        hull, bal = self._hull_rows()
+        zmp = None
+        if hull is not None:
+            zmp = ZmpLimit(src.v, hull[0], hull[1], dyn.com_height, dyn.gravity, dyn.zmp_margin, dt)
+            if zmp.braking_limit > 0:
+                a_b = min(a_b, zmp.braking_limit)
+        # The second block is u / kappa: the filter's braking policy brakes every block at
+        # one rate a_b, so u brakes at kappa a_b, and the mover's world braking
+        # a_b + kappa a_b stays within its drive inradius.
+        kappa = max(1.0, drv.inradius / a_b - 1.0)
+        v_prev = np.concatenate([src.v, src.u / kappa])
+        limits: list[Any] = [_Given(obj_poly.qp_rows(4, 0.0, 0.0), sides)]
+        drows = drv.qp_rows(2, 0.0, 0.0)
+        limits.append(
+            _Given(
+                Rows(np.hstack([drows.A, kappa * drows.A]), drows.b, drows.h, drows.label), sides
+            )
+        )
+        if zmp is not None:
+            limits.append(_Given(_pad(zmp.qp_rows(2, 0.0, 0.0), 0)))
+        rel = src.rel
+        barriers: list[Barrier] = []
+        ku = kappa  # the Jacobian of the second block: d/d(u / kappa) = kappa d/du
+        qc = c + rel[carriers]
+        clear = math.inf
+        if self.world_obs.shape[0]:
+            h, g = _clear(qc, self.world_obs, self.rho)
+            barriers.append(
+                _Linear(
+                    h,
+                    np.hstack([g, np.zeros_like(g)]),
+                    [f"carrier clear of obstacle {j}" for j in range(h.size)],
+                )
+            )
+            clear = float(h.min()) + self.rho
+        boundary = math.inf
+        if m is not None:
+            qm = c + rel[m]
+            if self.world_obs.shape[0]:
+                h, g = _clear(qm[None, :], self.world_obs, self.rho)
+                barriers.append(
+                    _Linear(
+                        h,
+                        np.hstack([g, ku * g]),
+                        [f"mover clear of obstacle {j}" for j in range(h.size)],
+                    )
+                )
+                clear = min(clear, float(h.min()) + self.rho)
+            h, g = _clear(rel[m][None, :], rel[carriers], self.rho)
+            barriers.append(
+                _Linear(
+                    h,
+                    np.hstack([np.zeros_like(g), ku * g]),
+                    [f"mover clear of carrier {j}" for j in range(h.size)],
+                )
+            )
+            normals = self.polygon.inward_normals
+            h = rel[m] @ normals.T - self.polygon.offsets - self.safety.boundary_margin
+            boundary = float(h.min()) + self.safety.boundary_margin
+            barriers.append(
+                _Linear(
+                    h,
+                    np.hstack([np.zeros_like(normals), ku * normals]),
+                    [f"mover keep-in edge {j}" for j in range(h.size)],
+                )
+            )
+            if self._cone is not None and self._cone[0].shape[0]:
+                cn, co = self._cone
+                h = cn @ rel[m] - co
+                barriers.append(
+                    _Linear(
+                        h,
+                        np.hstack([np.zeros_like(cn), ku * cn]),
+                        [f"mover ZMP-disc cone {j}" for j in range(h.size)],
+                    )
+                )
+        x_nom = np.asarray(nominal, dtype=float).copy()
+        x_nom[2:] /= kappa
+        # per step |v' - v| <= dt R_obj, |u' - u| <= dt (a_drive + R_obj)
+        a_lim = max(r_obj, (dyn.drive_accel + r_obj) / kappa)
+        res = safety._run_dynamic(
+            x_nom, v_prev, limits, barriers, a_lim, a_b, None, (clear, boundary, bal),
+            t_start, (4,),
+        )  # fmt: skip
+        x = np.asarray(res.command, dtype=float).copy()
+        x[2:] *= kappa
+        res = replace(res, command=x)
+        a_v = (x[:2] - src.v) / dt
+        a_w = (x[:2] + x[2:] - src.v - src.u) / dt
+        na_v = math.hypot(a_v[0], a_v[1])
+        na_w = math.hypot(a_w[0], a_w[1])
+        zmp_depth = math.inf if zmp is None else zmp.zmp_margin(a_v)
+        self.samples.append(
+            (
+                self.t - self.dt,
+                math.hypot(x[0], x[1]),
+                self.phi,
+                dyn.eta - na_v / (dyn.mu * dyn.gravity * self.phi),
+                zmp_depth,
+                1.0 - max(na_v, na_w) / dyn.drive_accel,
+                -1.0 if m is None else float(self.robot_ids[m]),
+            )
+        )
+        return res
+
+    def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:
+        return Event(
+            "transition_end",
+            "mrs",
+            t,
+            detail={
+                "centroid": state.centroid.tolist(),
+                "object_speed": float(np.linalg.norm(self.src.v)),
+                "moved": [mv.robot for mv in self.moves],
+            },
+        )
+
+    def failure_message(self, kind: str, state: State, escapes: int, reason: str | None) -> str:
+        m = self.src.mover
+        who = "" if m is None else f" (robot {self.robot_ids[m]} repositioning)"
+        return (
+            f"the on-the-move transition did not finish within motion.max_time = "
+            f"{self.motion.max_time} s{who}"
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# the stage
+# ---------------------------------------------------------------------------------------
+@dataclass
+class TransitionResult:
+    """Record of one on-the-move transition.
+
+    Attributes
+    ----------
+    trajectory
+        The kernel's record: ``positions`` (T, n, 2) of the survivors, ``centroid``,
+        ``command`` (T, 4) = (v, w), the state monitors (clearance from obstacles and
+        failed robots, robot clearance, boundary, balance).
+    robot_ids
+        The survivors, in row order.
+    failed
+        The robots that failed (world-fixed obstacles).
+    spots
+        (n, 2) the new formation relative to c_o (Eq. 3.2), rows ``robot_ids``.
+    moves
+        Who moved when: robot, t_start, t_end, start / target (relative), phi.
+    t_margin, speed, phi, friction_reserve, zmp_margin, drive_reserve, mover
+        Per filtered step (every row but the last): time, the object's speed (m/s), the
+        carriers' load bound phi, eta - |a|/(mu g phi), the ZMP depth (m), 1 - |a|/a_drive
+        (object and mover), the mover's thesis number (-1: none).
+    events
+        transition_start, formation, assignment, reposition_start, deferred, reached,
+        safety_*, transition_end or failure.
+    """
+
+    trajectory: Trajectory
+    polygon0: ConvexPolygon
+    robot_ids: tuple[int, ...]
+    failed: tuple[int, ...]
+    spots: FloatArray
+    moves: list[dict[str, Any]]
+    events: list[Event]
+    samples: FloatArray
+    final_velocity: FloatArray
+    obstacles: list[Obstacle] = field(default_factory=list)
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def t(self) -> FloatArray:
+        return self.trajectory.t
+
+    @property
+    def success(self) -> bool:
+        return self.trajectory.success
+
+    @property
+    def status(self) -> str:
+        return "reached" if self.success else "failed"
+
+    @property
+    def failure_record(self) -> Failure | None:
+        return self.trajectory.failure
+
+    @property
+    def failure(self) -> str | None:
+        f = self.trajectory.failure
+        return None if f is None else f.message
+
+    @property
+    def final_robots(self) -> FloatArray:
+        return self.trajectory.positions[-1].copy()
+
+    @property
+    def final_positions(self) -> FloatArray:
+        return self.final_robots
+
+    @property
+    def final_polygon(self) -> ConvexPolygon:
+        return self.polygon0.translated(self.trajectory.centroid[-1] - self.polygon0.centroid)
+
+    @property
+    def speed(self) -> FloatArray:
+        return self.samples[:, 1]
+
+    @property
+    def phi(self) -> FloatArray:
+        return self.samples[:, 2]
+
+    def margin_arrays(self) -> dict[str, FloatArray]:
+        """Every margin per step (>= 0 is safe), m or fractions."""
+        tr = self.trajectory
+        out = {
+            "friction_reserve": self.samples[:, 3],
+            "zmp_margin": self.samples[:, 4],
+            "drive_reserve": self.samples[:, 5],
+        }
+        for name in ("clearance", "robot_clearance", "boundary", "balance"):
+            if name in tr.values:
+                out[name] = tr.values[name] - tr.limits[name]
+        return out
+
+    @property
+    def min_clearance(self) -> float:
+        v = self.trajectory.values
+        vals = [float(np.min(v[k])) for k in ("clearance", "robot_clearance") if k in v]
+        return min(vals) if vals else math.inf
+
+    @property
+    def min_boundary_margin(self) -> float:
+        return float(np.min(self.trajectory.values["boundary"]))
+
+    @property
+    def min_balance_margin(self) -> float:
+        return float(np.min(self.trajectory.values["balance"]))
+
+    def violations(self, tol: float = 1e-9) -> list[Violation]:
+        return self.trajectory.violations(tol)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (the mission log's ``transition`` stage)."""
+        tr = self.trajectory
+        out: dict[str, Any] = {
+            "kind": "transition",
+            "robot_ids": list(self.robot_ids),
+            "failed": list(self.failed),
+            "status": self.status,
+            "success": self.success,
+            "failure": self.failure,
+            "failure_record": None if tr.failure is None else tr.failure.as_dict(),
+            "spots": self.spots,
+            "moves": self.moves,
+            "events": [e.as_dict() for e in self.events],
+            "polygon0": self.polygon0.vertices,
+            "final_polygon": self.final_polygon.vertices,
+            "final_robots": self.final_robots,
+            "final_velocity": self.final_velocity,
+            "t": tr.t,
+            "centroid": tr.centroid,
+            "robots": tr.positions,
+            "command": tr.command,
+            "safety_status": list(tr.safety_status),
+            "obstacles": [obstacle_dict(o) for o in self.obstacles],
+            "params": self.params,
+            "margins": {
+                k: [finite_or_none(float(x)) for x in v] for k, v in self.margin_arrays().items()
+            },
+            "speed": self.speed,
+            "phi": self.phi,
+        }
+        return jsonable(out)
+
+
+def transition(
+    polygon: ConvexPolygon,
+    robots: FloatArray,
+    robot_ids: Sequence[int],
+    failed: Sequence[int],
+    goal: FloatArray,
+    obstacles: Sequence[Obstacle] = (),
+    *,
+    v0: FloatArray | None = None,
+    formation: FormationParams | None = None,
+    formation_kwargs: dict[str, Any] | None = None,
+    reposition: IAPFParams | None = None,
+    transport_iapf: IAPFParams | None = None,
+    motion: MotionParams | None = None,
+    safety: SafetyParams | None = None,
+    dynamics: DynamicsParams | None = None,
+    t0: float = 0.0,
+    spots: FloatArray | None = None,
+) -> TransitionResult:
+    """Reconfigure on the move (module docstring): the object keeps moving to ``goal``.
+
+    Parameters
+    ----------
+    polygon
+        The object where it is now.
+    robots
+        (n, 2) every robot under it now (failed ones included), rows ``robot_ids``, m.
+    robot_ids
+        Thesis numbers of the rows.
+    failed
+        The robots that fail now (they lower and stay where they are).
+    goal
+        The waypoint the object heads to (2,), m.
+    obstacles
+        Environment obstacles and robots that failed earlier (world-fixed).
+    v0
+        The object's velocity at the fault (2,), m/s (the carriers move with it).
+    formation, formation_kwargs
+        Eq. 3.2 for the survivors (no faulty spots: the failed robots are left behind).
+    reposition, transport_iapf
+        Table 3.1 (the mover, in the object's frame) and Table 4.1 (the object).
+    motion, safety, dynamics
+        ``dt``, ``goal_tol``, ``max_time`` (of the transition); the QP's clearance,
+        boundary margin and backend; the friction / ZMP / drive limits (required).
+    t0
+        Mission time of the fault, s.
+    spots
+        (s, 2) explicit new spots (world frame at ``t0``) instead of Eq. 3.2.
+
+    Returns
+    -------
+    TransitionResult
+
+    Raises
+    ------
+    InvalidInputError
+        Dynamics disabled, fewer than 3 survivors, bad spots.
+    """
+    if dynamics is None or not dynamics.enabled:
+        raise InvalidInputError(
+            "reconfigure = 'on_the_move' needs the dynamic motion model (dynamics on): the "
+            "no-slip bound uses the carriers' load"
+        )
+    motion = motion or MotionParams()
+    safety = safety if safety is not None else SafetyParams()
+    reposition = reposition or IAPFParams()
+    transport_iapf = transport_iapf or IAPFParams.transport()
+    formation = (formation or FormationParams()).for_reconfiguration()
+    q = np.array(robots, dtype=float)
+    ids = [int(k) for k in robot_ids]
+    fl = [int(k) for k in failed]
+    survivors = [k for k in ids if k not in fl]
+    if len(survivors) < 3:
+        raise InvalidInputError(f"on the move needs >= 3 survivors, got {survivors}")
+    c = polygon.centroid.copy()
+    rows = [ids.index(k) for k in survivors]
+    s_rel = q[rows] - c
+    f_pos = q[[ids.index(k) for k in fl]]
+    poly_rel = polygon.translated(-c)
+    events: list[Event] = [
+        Event(
+            "transition_start",
+            "mrs",
+            float(t0),
+            by=tuple(f"robot {k}" for k in fl),
+            detail={
+                "failed": fl,
+                "survivors": survivors,
+                "object_speed": float(np.linalg.norm(v0)) if v0 is not None else 0.0,
+            },
+        )
+    ]
+    for k in fl:
+        events.append(
+            Event(
+                "fault",
+                k,
+                float(t0),
+                detail={"position": q[ids.index(k)].tolist(), "model": "lowered, world-fixed"},
+            )
+        )
+    if spots is None:
+        from .formation import solve_formation
+
+        fres = solve_formation(
+            poly_rel, len(survivors), params=formation, initial=s_rel, **(formation_kwargs or {})
+        )
+        new = np.asarray(fres.positions, dtype=float)
+        form_info: dict[str, Any] = {"objective": fres.objective, "method": fres.method}
+    else:
+        new = np.asarray(spots, dtype=float) - c
+        if new.shape != (len(survivors), 2):
+            raise InvalidInputError(f"spots must be ({len(survivors)}, 2), got {new.shape}")
+        form_info = {"given": True}
+    events.append(Event("formation", "mrs", float(t0), detail={"spots": new.tolist(), **form_info}))
+    asg = assign_targets(s_rel, new)
+    events.append(
+        Event(
+            "assignment",
+            "mrs",
+            float(t0),
+            detail={
+                "targets": {str(k): (asg.targets[i] + c).tolist() for i, k in enumerate(survivors)},
+                "total_distance": asg.total,
+            },
+        )
+    )
+    env = obstacle_array(list(obstacles))
+    fail_obs = [
+        Obstacle(f"robot {k}", f_pos[j].copy(), formation.r, failed_robot=k)
+        for j, k in enumerate(fl)
+    ]
+    src = _Source(c, s_rel, np.zeros(2) if v0 is None else np.asarray(v0, dtype=float))
+    from .safety import SafetyFilter
+
+    filt = SafetyFilter(
+        safety, reposition.replace(v_max=max(reposition.v_max, transport_iapf.v_max)), motion.dt
+    )
+    ctrl = TransitionController(
+        src, poly_rel, survivors, asg.targets, np.asarray(goal, dtype=float), env,
+        f_pos.reshape(-1, 2), [o.label for o in fail_obs],
+        transport_iapf=transport_iapf, reposition_iapf=reposition, motion=motion,
+        safety=safety, dynamics=dynamics, t0=float(t0), rho=filt.rho,
+    )  # fmt: skip
+    all_obs = list(obstacles) + fail_obs
+    xy = obstacle_array(all_obs)
+    n = len(survivors)
+    monitors: list[Monitor] = [
+        Clearance(xy, [o.label for o in all_obs], range(n), survivors, reposition.rho_c),
+        _PairClearance(survivors, reposition.rho_c),
+        Boundary(polygon, range(n), survivors),
+        Balance(np.zeros((0, 2)), range(n), survivors),
+        _Progress(ctrl),
+    ]
+    traj = simulate(ctrl, src, motion, np.zeros(2), safety=filt, monitors=monitors, t0=float(t0))
+    evs = sorted(events + ctrl.events + traj.events, key=lambda e: e.t)
+    samples = np.asarray(ctrl.samples, dtype=float).reshape(-1, 7)
+    result = TransitionResult(
+        trajectory=traj,
+        polygon0=polygon,
+        robot_ids=tuple(survivors),
+        failed=tuple(fl),
+        spots=asg.targets.copy(),
+        moves=[mv.as_dict() for mv in ctrl.moves],
+        events=evs,
+        samples=samples,
+        final_velocity=src.v.copy(),
+        obstacles=all_obs,
+        params={
+            "motion": motion.as_dict(),
+            "safety": safety.as_dict(),
+            "dynamics": dynamics.as_dict(),
+            "reposition": reposition.as_dict(),
+            "transport": transport_iapf.as_dict(),
+        },
+    )
+    logger.info(
+        "on-the-move transition: %s after %.3f s, moved %s, min speed %.3f m/s",
+        result.status, float(traj.t[-1] - traj.t[0]), [m["robot"] for m in result.moves],
+        float(result.speed.min()) if result.speed.size else 0.0,
+    )  # fmt: skip
+    return result

@@ -1,0 +1,131 @@
+"""Reconfiguration on the move (mrs_convex.onthemove, issue 16)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mrs_convex as mc
+from mrs_convex.balance import support_margin
+from mrs_convex.onthemove import mover_load_bound, zmp_disc_rows
+
+OBJ = mc.ConvexPolygon([[-2.0, -1.5], [2.0, -1.5], [2.6, 0.5], [0.0, 2.0], [-2.6, 0.5]])
+GOAL = np.array([20.0, 0.0])
+FAULT_T = 1.5
+
+
+def _mission(mode: str) -> mc.MissionResult:
+    return mc.run_mission(
+        OBJ,
+        [mc.Waypoint("I", [0, 0]), mc.Waypoint("II", GOAL)],
+        n_robots=5,
+        faults=[mc.Fault((1,), at_time=FAULT_T)],
+        obstacles=[mc.Obstacle("A", [10.0, 3.5])],
+        formation=mc.FormationParams(margin=0.25),
+        reconfigure=mode,
+    )
+
+
+@pytest.fixture(scope="module")
+def missions() -> dict[str, mc.MissionResult]:
+    return {mode: _mission(mode) for mode in ("on_the_move", "pause")}
+
+
+def test_on_the_move_keeps_moving_to_the_goal(missions: dict[str, mc.MissionResult]) -> None:
+    res = missions["on_the_move"]
+    assert res.success, res.failure
+    kinds = [s.kind for s in res.stages]
+    assert kinds == ["formation", "transport", "transition", "transport"]
+    assert "reconfiguration" not in kinds
+    tr = res.stages_of("transition")[0].result
+    assert tr.success and tr.trajectory.t[0] == pytest.approx(FAULT_T)
+    # every survivor that moved, one at a time, in the order of the events
+    moves = tr.moves
+    assert moves and all(m["t_end"] is not None for m in moves)
+    assert all(a["t_end"] <= b["t_start"] + 1e-9 for a, b in zip(moves, moves[1:], strict=False))
+    assert 1 not in tr.robot_ids and 1 in res.failed
+    kinds_ev = [e.kind for e in res.events]
+    for k in ("transition_start", "reposition_start", "transition_end"):
+        assert k in kinds_ev
+    # the object's speed never drops to zero between the fault and the goal
+    cen, spd = [], []
+    cen.append(tr.trajectory.centroid[:-1])
+    spd.append(tr.speed)
+    for st in res.stages:
+        if st.kind == "transport" and st.t0 >= FAULT_T - 1e-9:
+            cen.append(st.result.centroid[:-1])
+            spd.append(st.result.speed[:-1])
+    c, s = np.concatenate(cen), np.concatenate(spd)
+    away = np.linalg.norm(c - GOAL, axis=1) > 0.05
+    assert away.sum() > 1000
+    assert float(s[away].min()) > 0.05
+    # every margin non-negative at every step
+    for name, arr in tr.margin_arrays().items():
+        assert float(np.min(arr)) >= -1e-9, name
+    assert res.violations(1e-6) == []
+    assert float(np.min(tr.phi)) > 0.0 and float(np.max(tr.phi)) <= 1.0
+    # the survivors end on the spots of Eq. 3.2 (relative to the object)
+    rel = tr.final_robots - tr.final_polygon.centroid
+    assert np.max(np.linalg.norm(rel - tr.spots, axis=1)) <= 0.01 + 1e-9
+    # the log is JSON-able
+    import json
+
+    json.dumps(res.to_dict())
+
+
+def test_pause_for_comparison(missions: dict[str, mc.MissionResult]) -> None:
+    move, pause = missions["on_the_move"], missions["pause"]
+    assert pause.success, pause.failure
+    assert [s.kind for s in pause.stages].count("reconfiguration") == 1
+    assert not pause.stages_of("transition")
+    assert move.t_end <= 0.8 * pause.t_end, (move.t_end, pause.t_end)
+    assert pause.params["reconfigure"] == "pause" and move.params["reconfigure"] == "on_the_move"
+
+
+def test_load_bound_lp_matches_the_hand_computation() -> None:
+    # carriers at (+-1, -1), one mover in a box about (0, 1) (y in [0.9, 1.1]):
+    # z_y = n_m y_m - (1 - n_m) <= rho  =>  n_m <= (1 + rho) / (1 + 0.9)
+    others = np.array([[1.0, -1.0], [-1.0, -1.0]])
+    box = (np.array([-0.1, 0.9]), np.array([0.1, 1.1]))
+    for rho in (0.0, 0.05):
+        lam = mover_load_bound(others, [box], rho)
+        assert lam == pytest.approx((1.0 + rho) / 1.9, abs=1e-7)
+
+
+def test_load_bound_holds_for_every_static_load_distribution() -> None:
+    rng = np.random.default_rng(7)
+    others = rng.uniform(-2, 2, size=(5, 2))
+    p0 = np.array([0.3, -0.4])
+    box = (p0 - 0.1, p0 + 0.1)
+    rho = 0.06
+    lam = mover_load_bound(others, [box], rho)
+    assert 0.0 < lam < 1.0
+    n = rng.dirichlet(np.ones(6) * 0.5, size=200_000)
+    p = rng.uniform(box[0], box[1], size=(200_000, 2))
+    z = n[:, :5] @ others + n[:, 5:] * p
+    ok = np.linalg.norm(z, axis=1) <= rho
+    assert ok.sum() > 100
+    assert float(n[ok, 5].max()) <= lam + 1e-9
+
+
+def test_zmp_disc_rows_keep_the_disc_supported() -> None:
+    rng = np.random.default_rng(3)
+    others = np.array([[-1.5, -1.0], [1.5, -1.0], [1.8, 0.2]])  # c_o outside their hull
+    radius = 0.1
+    normals, offsets = zmp_disc_rows(others, radius, reach=6.0)
+    assert normals.shape[0] > 0
+    inside = 0
+    for _ in range(3000):
+        p = rng.uniform(-3, 3, size=2)
+        if np.all(normals @ p >= offsets):
+            inside += 1
+            assert support_margin(np.zeros(2), np.vstack([others, p])) >= radius - 1e-9
+    assert inside > 50
+
+
+def test_on_the_move_needs_dynamics_and_a_known_mode() -> None:
+    args = (OBJ, [[0, 0], [5, 0]])
+    with pytest.raises(mc.InvalidInputError, match="dynamic"):
+        mc.run_mission(*args, n_robots=4, reconfigure="on_the_move", dynamics=None)
+    with pytest.raises(mc.InvalidInputError, match="reconfigure must be one of"):
+        mc.run_mission(*args, n_robots=4, reconfigure="sometimes")
