@@ -530,6 +530,14 @@ def _add_simulate(sub: Any) -> None:
         "kinematic model (any velocity at once)",
     )
     p.add_argument(
+        "--reconfigure",
+        choices=["pause", "on_the_move"],
+        default=None,
+        help="after a fault (missions; default: the scenario's [mission] reconfigure, itself "
+        "pause): pause = the thesis's pause-reconfigure-resume; on_the_move = the survivors "
+        "take their new spots while the object keeps moving (needs dynamics on)",
+    )
+    p.add_argument(
         "--physics",
         choices=["none", "mujoco"],
         default="none",
@@ -757,6 +765,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
         scenario = dataclasses.replace(scenario, motion=scenario.motion.replace(escape=args.escape))
     scenario = _object_overrides(scenario, args)  # --mass / --com-height / --mu
+    if args.reconfigure is not None:
+        import dataclasses
+
+        scenario = dataclasses.replace(scenario, reconfigure=args.reconfigure)
     if args.physics == "mujoco":
         from .physics import require_mujoco
 

@@ -327,6 +327,7 @@ class Scenario:
     max_time: float | None = None
     description: str = ""
     source: str | None = None
+    reconfigure: str = "pause"
 
     @property
     def robot_count(self) -> int:
@@ -412,7 +413,14 @@ class Scenario:
             raise _fail("dynamics", raw_dynamics, "true, false or a [dynamics] table")
         dynamics = _object_dynamics(obj, raw_dynamics, dynamics)
         mission = data.get("mission", {})
-        _table(mission, "mission", ("goal_tol", "max_time"))
+        _table(mission, "mission", ("goal_tol", "max_time", "reconfigure"))
+        reconfigure = mission.get("reconfigure", "pause")
+        if reconfigure not in ("pause", "on_the_move"):
+            raise _fail("mission.reconfigure", reconfigure, '"pause" or "on_the_move"')
+        if reconfigure == "on_the_move" and not dynamics.enabled:
+            raise _fail(
+                "mission.reconfigure", reconfigure, '"pause" (on the move needs dynamics on)'
+            )
         goal_tol = (
             _number(mission["goal_tol"], "mission.goal_tol", minimum=0, strict=True)
             if "goal_tol" in mission
@@ -498,6 +506,7 @@ class Scenario:
             max_time=max_time,
             description=description,
             source=source,
+            reconfigure=reconfigure,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -534,6 +543,8 @@ class Scenario:
         if self.targets is not None:
             out["reposition"]["targets"] = self.targets.tolist()
         mission = {k: v for k, v in (("goal_tol", self.goal_tol), ("max_time", self.max_time)) if v}
+        if self.reconfigure != "pause":
+            mission["reconfigure"] = self.reconfigure
         if mission:
             out["mission"] = mission
         return out
@@ -865,6 +876,7 @@ def run_scenario(
             progress=progress,
             dynamics=sc.dynamics,
             physics="none" if world is None else world,
+            reconfigure=sc.reconfigure,
         )
         form = res.stages[0].result if res.stages and res.stages[0].kind == "formation" else None
         return ScenarioRun(
