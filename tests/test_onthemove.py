@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -42,7 +44,7 @@ def test_on_the_move_keeps_moving_to_the_goal(missions: dict[str, mc.MissionResu
     # every survivor that moved, one at a time, in the order of the events
     moves = tr.moves
     assert moves and all(m["t_end"] is not None for m in moves)
-    assert all(a["t_end"] <= b["t_start"] + 1e-9 for a, b in zip(moves, moves[1:], strict=False))
+    assert all(a["t_end"] <= b["t_start"] + 1e-9 for a, b in itertools.pairwise(moves))
     assert 1 not in tr.robot_ids and 1 in res.failed
     kinds_ev = [e.kind for e in res.events]
     for k in ("transition_start", "reposition_start", "transition_end"):
