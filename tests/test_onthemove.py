@@ -131,3 +131,24 @@ def test_on_the_move_needs_dynamics_and_a_known_mode() -> None:
         mc.run_mission(*args, n_robots=4, reconfigure="on_the_move", dynamics=None)
     with pytest.raises(mc.InvalidInputError, match="reconfigure must be one of"):
         mc.run_mission(*args, n_robots=4, reconfigure="sometimes")
+
+
+def test_on_the_move_holds_in_mujoco(missions: dict[str, mc.MissionResult]) -> None:
+    pytest.importorskip("mujoco")
+    from mrs_convex.physics import motion_record, replay
+
+    res = missions["on_the_move"]
+    rec = motion_record(res)
+    kinds = [s.kind for s in rec.stages]
+    assert kinds == ["transport", "transition", "transport"]
+    # the failed robot is lowered from the fault on, the mover slides while it moves
+    from mrs_convex.physics.record import LOWERED, SLIDE
+
+    col = rec.robot_ids.index(1)
+    assert np.all(rec.state[rec.t > FAULT_T + 1e-9, col] == LOWERED)
+    assert np.any(rec.state == SLIDE)
+    rep = replay(rec)
+    assert rep.holds, rep.summary()
+    assert not np.any(rep.fell)
+    assert float(np.max(rep.slip)) < 0.01
+    assert float(np.max(rep.tilt)) < 0.5

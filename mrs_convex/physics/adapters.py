@@ -21,7 +21,11 @@ What each stage becomes (robot states of :mod:`mrs_convex.physics.record`):
   centroid; robots of the mission that failed earlier are LOWERED where they were left;
 * reconfiguration: every robot under the object SUPPORTs (failed ones included, Sec. 3.3),
   except the one that is moving, which SLIDEs (carries load, no friction) from the first
-  to the last sample of its move; the object is carried at rest.
+  to the last sample of its move; the object is carried at rest;
+* transition (reconfiguration on the move, :mod:`mrs_convex.onthemove`): the survivors
+  SUPPORT and move with the logged object, except the robot repositioning, which SLIDEs
+  from its ``t_start`` to its ``t_end``; the failed robots are LOWERED where they failed
+  (the object passes over them).
 """
 
 from __future__ import annotations
@@ -247,6 +251,31 @@ def _reconfiguration(b: _Builder, d: Mapping[str, Any], label: str, where: str) 
     b.add("reconfiguration", label, t, ids, q, state, c, poly, where)
 
 
+def _transition(b: _Builder, d: Mapping[str, Any], label: str, where: str) -> None:
+    t = _array(_need(d, "t", where, "per-step times"), (None,), where, "t")
+    T = t.shape[0]
+    ids = _ids(_need(d, "robot_ids", where, "robot numbers"), where)
+    q = _array(
+        _need(d, "robots", where, "per-step robot positions"), (T, len(ids), 2), where, "robots"
+    )
+    c = _array(_need(d, "centroid", where, "per-step object centroid"), (T, 2), where, "centroid")
+    poly = _polygon(_need(d, "polygon0", where, "the object at the fault"), where, "polygon0")
+    moves = _need(d, "moves", where, "who moved when")
+    if not isinstance(moves, list):
+        raise InvalidInputError(f"{where}: 'moves' must be a list; {_HINT}")
+    state = np.full((T, len(ids)), SUPPORT, dtype=np.int8)
+    for m in moves:
+        w = f"{where}, move of robot {m.get('robot') if isinstance(m, Mapping) else '?'}"
+        robot = int(_need(m, "robot", w, "robot number"))
+        if robot not in ids:
+            raise InvalidInputError(f"{w}: robot {robot} is not among {list(ids)}")
+        ts = float(_need(m, "t_start", w, "start time"))
+        te = m.get("t_end")
+        te = float(t[-1]) if te is None else float(te)
+        state[(t >= ts - _TIME_TOL) & (t < te - _TIME_TOL), ids.index(robot)] = SLIDE
+    b.add("transition", label, t, ids, q, state, c, poly, where)
+
+
 # -- whole runs ---------------------------------------------------------------------------
 
 
@@ -286,6 +315,9 @@ def _mission(d: Mapping[str, Any], r: float, where: str) -> MotionRecord:
         elif kind == "reconfiguration":
             name = f"reconfiguration at {st.get('where') or f'leg {leg}'}"
             _reconfiguration(b, res, name, f"{w} ({name})")
+        elif kind == "transition":
+            name = f"transition at {st.get('where') or f'leg {leg}'}"
+            _transition(b, res, name, f"{w} ({name})")
         elif kind != "formation":
             raise InvalidInputError(f"{w}: unknown stage kind {kind!r}; {_HINT}")
     return b.record(where)

@@ -54,7 +54,7 @@ LOWERED, SUPPORT, SLIDE = 0, 1, 2
 #: Human-readable names of the state codes.
 STATE_NAMES: dict[int, str] = {LOWERED: "lowered", SUPPORT: "support", SLIDE: "slide"}
 
-StageKind = Literal["transport", "reconfiguration", "motion"]
+StageKind = Literal["transport", "reconfiguration", "transition", "motion"]
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,8 @@ class StageSpan:
     Attributes
     ----------
     kind
-        ``"transport"``, ``"reconfiguration"`` or ``"motion"`` (a hand-made record).
+        ``"transport"``, ``"reconfiguration"``, ``"transition"`` (on the move) or
+        ``"motion"`` (a hand-made record).
     label
         What to call it in reports (``"transport I -> II"``, ``"reconfiguration at
         waypoint II"``).
