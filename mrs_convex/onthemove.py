@@ -565,7 +565,9 @@ class TransitionController:
             elif self._box is not None:
                 lo, hi = self._box
                 p = self.src.rel[m]
-                step = math.sqrt(2.0) * self.riapf.v_max * self.dt * 2.0
+                # the next position stays within |u| dt + (a_drive + R_obj) dt^2 (x2)
+                su = float(np.linalg.norm(self.src.u))
+                step = 2.0 * self.dt * (su + (self.dyn.drive_accel + self._a_obj()) * self.dt)
                 if np.any(p - step < lo) or np.any(p + step > hi):
                     # a bound for the new box; never above the one the cone was built
                     # for (its disc radius rho_z phi_0 + delta must cover rho_z phi)

@@ -17,6 +17,8 @@ FAULT_T = 1.5
 
 
 def _mission(mode: str) -> mc.MissionResult:
+    # dt = 4 ms halves the steps of the package's 2 ms (the test stays well under 10 s);
+    # the same mission at 2 ms: on the move 9.29 s, pause 14.57 s (mission time)
     return mc.run_mission(
         OBJ,
         [mc.Waypoint("I", [0, 0]), mc.Waypoint("II", GOAL)],
@@ -25,6 +27,7 @@ def _mission(mode: str) -> mc.MissionResult:
         obstacles=[mc.Obstacle("A", [10.0, 3.5])],
         formation=mc.FormationParams(margin=0.25),
         reconfigure=mode,
+        motion=mc.MotionParams(dt=0.004),
     )
 
 
