@@ -103,13 +103,28 @@ DYNAMICS_SETTINGS: dict[str, tuple[str, ...]] = {
     "both": ("", "-kinematic"),
 }
 
+#: Values of the ``reconfigure`` argument and the label suffixes each one runs: a setting
+#: ``"on-move"`` is ``"on"`` with ``[mission] reconfigure = "on_the_move"`` (issue 16,
+#: :mod:`mrs_convex.onthemove`; dynamic settings only).
+RECONFIGURE_SETTINGS: dict[str, tuple[str, ...]] = {
+    "pause": ("",),
+    "on_the_move": ("-move",),
+    "both": ("", "-move"),
+}
+
 #: Every setting label, in table order.
-ALL_SETTINGS = ("on", "off", "on-kinematic", "off-kinematic")
+ALL_SETTINGS = ("on", "off", "on-kinematic", "off-kinematic", "on-move", "off-move")
 
 
 def _setting(label: str) -> tuple[bool, bool]:
     """(safety on, dynamics on) of a setting label."""
-    return label.split("-")[0] == "on", not label.endswith("-kinematic")
+    parts = label.split("-")
+    return parts[0] == "on", "kinematic" not in parts
+
+
+def _moves(label: str) -> bool:
+    """Whether a setting reconfigures on the move."""
+    return "move" in label.split("-")
 
 
 #: File names inside the campaign directory.
@@ -574,6 +589,8 @@ def _evaluate(task: MissionTask) -> dict[str, Any]:
         spec = task.generator(task.seed, task.index)
         if task.escape is not None and isinstance(spec.get("scenario"), dict):
             spec["scenario"].setdefault("motion", {})["escape"] = task.escape
+        if _moves(task.safety) and isinstance(spec.get("scenario"), dict):
+            spec["scenario"].setdefault("mission", {})["reconfigure"] = "on_the_move"
         record.update(_spec_summary(spec))
         if task.physics == "none":
             safe, dyn = _setting(task.safety)
@@ -677,10 +694,10 @@ def mission_metrics(result: Any) -> dict[str, Any]:
     dt = float((result.params.get("motion") or {}).get("dt", MotionParams().dt))
     over = {"friction_steps": 0, "zmp_steps": 0, "drive_steps": 0}
 
-    def count(traj: Any, carries: bool) -> None:
+    def count(traj: Any, carries: bool, v0: Any = None) -> None:
         if traj is None:
             return
-        for key, value in limit_steps(traj, dyn, dt, carries=carries).items():
+        for key, value in limit_steps(traj, dyn, dt, carries=carries, v0=v0).items():
             over[key] += value
 
     clear, bound, bal = [math.inf], [math.inf], [math.inf]
@@ -734,7 +751,8 @@ def mission_metrics(result: Any) -> dict[str, Any]:
             steps += n_t
             if res.safety_changed is not None:
                 interventions += int(np.sum(np.asarray(res.safety_changed, dtype=bool)))
-            count(traj, True)
+            v0 = (getattr(res, "params", None) or {}).get("v0")  # a leg that starts moving
+            count(traj, True, v0)
             # a rigid translation: boundary distances and the support hull's depth are
             # those of the first step at every step (the leg has no boundary / balance
             # monitor)
@@ -745,6 +763,24 @@ def mission_metrics(result: Any) -> dict[str, Any]:
             balance += n_t if h0 < -MARGIN_TOL else 0
             bound.append(b0)
             bal.append(h0)
+        elif stage.kind == "transition":  # on the move (mrs_convex.onthemove)
+            tr = res.trajectory
+            vals = tr.values
+            c = np.minimum(vals["clearance"], vals["robot_clearance"]) - rho["reconfiguration"]
+            b = np.asarray(vals["boundary"], dtype=float)
+            h = np.asarray(vals["balance"], dtype=float)
+            steps += c.size
+            collisions += int(np.sum(c < -MARGIN_TOL))
+            outside += int(np.sum(b < -MARGIN_TOL))
+            balance += int(np.sum(h < -MARGIN_TOL))
+            interventions += int(np.sum(np.asarray(tr.safety_changed, dtype=bool)))
+            margins = res.margin_arrays()  # against the designed limits (eta mu g phi)
+            over["friction_steps"] += int(np.sum(margins["friction_reserve"] < -MARGIN_TOL))
+            over["zmp_steps"] += int(np.sum(margins["zmp_margin"] < -MARGIN_TOL))
+            over["drive_steps"] += int(np.sum(margins["drive_reserve"] < -MARGIN_TOL))
+            for arr, acc in ((c, clear), (b, bound), (h, bal)):
+                if arr.size:
+                    acc.append(float(np.min(arr)))
     # the configurations measured by the mission itself (start, after faults)
     bound.append(float(result.min_boundary_margin))
     bal.append(float(result.min_balance_margin))
@@ -1122,6 +1158,25 @@ def _open_results(path: Path) -> Any:
 # ---------------------------------------------------------------------------------------
 
 
+def generate_mid_leg_mission(
+    seed: int, index: int, distribution: MissionDistribution | None = None
+) -> dict[str, Any]:
+    """:func:`generate_mission` with the fault mid-leg: at a time instead of a waypoint.
+
+    The fault of the drawn mission (at waypoint II, sometimes I) happens at a mission time
+    drawn uniformly in [1, 3] s from ``default_rng([seed, index, 16])`` instead (issue
+    16: mid-leg faults). A time after the first leg's end acts on arrival at II.
+    """
+    spec = generate_mission(seed, index, distribution)
+    rng = np.random.default_rng([seed, index, 16])
+    t = round(float(rng.uniform(1.0, 3.0)), 3)
+    for f in spec["scenario"].get("faults", []):
+        f.pop("at_waypoint", None)
+        f["at_time"] = t
+    spec.setdefault("campaign", {})["fault_time"] = t
+    return spec
+
+
 def _pending_tasks(
     seed: int,
     n_missions: int,
@@ -1415,6 +1470,7 @@ def run_campaign(
     physics: str = "none",
     escape: str | None = None,
     dynamics: str = "on",
+    reconfigure: str = "pause",
 ) -> CampaignResult:
     """Run a Monte Carlo fault campaign (ch. 5's mission, randomised) and aggregate it.
 
@@ -1482,6 +1538,11 @@ def run_campaign(
         :mod:`mrs_convex.sim.dynamics`), ``"off"`` (the thesis's kinematic model; settings
         ``"on-kinematic"`` / ``"off-kinematic"``) or ``"both"`` (side by side on the same
         missions). A custom ``runner`` gets ``dynamics=False`` for a kinematic setting.
+    reconfigure
+        ``"pause"`` (default, the thesis's), ``"on_the_move"`` (settings ``"<safety>-move"``,
+        ``[mission] reconfigure = "on_the_move"``, :mod:`mrs_convex.onthemove`) or
+        ``"both"``; on the move needs the dynamic model (not with ``dynamics="off"``; with
+        ``"both"`` only the dynamic settings get a ``-move`` twin).
 
     Returns
     -------
@@ -1508,6 +1569,14 @@ def run_campaign(
     if dynamics not in DYNAMICS_SETTINGS:
         raise InvalidInputError(
             f"dynamics must be one of {sorted(DYNAMICS_SETTINGS)}, got {dynamics!r}"
+        )
+    if reconfigure not in RECONFIGURE_SETTINGS:
+        raise InvalidInputError(
+            f"reconfigure must be one of {sorted(RECONFIGURE_SETTINGS)}, got {reconfigure!r}"
+        )
+    if reconfigure == "on_the_move" and dynamics == "off":
+        raise InvalidInputError(
+            "reconfigure='on_the_move' needs the dynamic motion model (dynamics 'on' or 'both')"
         )
     if workers is None:
         workers = os.cpu_count() or 1
@@ -1539,7 +1608,13 @@ def run_campaign(
             f"{results_path} holds a campaign with seed(s) {sorted(ledger.seeds)}, not "
             f"{seed}; use another out_dir or resume=False"
         )
-    settings = tuple(s + d for d in DYNAMICS_SETTINGS[dynamics] for s in SAFETY_SETTINGS[safety])
+    settings = tuple(
+        s + d + m
+        for m in RECONFIGURE_SETTINGS[reconfigure]
+        for d in DYNAMICS_SETTINGS[dynamics]
+        for s in SAFETY_SETTINGS[safety]
+        if not (m and d)  # on the move: dynamic settings only
+    )
     skipped = sum(int(np.count_nonzero(ledger.done[s] < n_missions)) for s in settings)
     todo = len(settings) * n_missions - skipped
     if skipped:

@@ -412,6 +412,20 @@ def _add_campaign(sub: Any) -> None:
         "limits; off = the thesis's kinematic model (settings '<safety>-kinematic'); both = "
         "side by side on the same missions",
     )
+    p.add_argument(
+        "--reconfigure",
+        choices=["pause", "on_the_move", "both"],
+        default="pause",
+        help="after a fault: pause (default, the thesis's pause-reconfigure-resume); "
+        "on_the_move = the survivors reposition while the object moves (settings "
+        "'<safety>-move'); both = side by side on the same missions",
+    )
+    p.add_argument(
+        "--mid-leg",
+        action="store_true",
+        help="draw each mission's fault at a mission time in [1, 3] s (mid-leg) instead of "
+        "at a waypoint (campaign.generate_mid_leg_mission)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="campaign directory")
     p.add_argument("--fresh", action="store_true", help="discard DIR/results.jsonl, no resume")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -448,7 +462,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if args.export is not None:
-        spec = campaign.generate_mission(args.seed, args.export)
+        gen = campaign.generate_mid_leg_mission if args.mid_leg else campaign.generate_mission
+        spec = gen(args.seed, args.export)
         out.mkdir(parents=True, exist_ok=True)
         path = out / f"mission-{args.seed}-{args.export}.toml"
         write_atomic(path, campaign.scenario_toml(spec["scenario"]))
@@ -472,6 +487,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             physics=args.physics,
             escape=args.escape,
             dynamics=args.dynamics,
+            reconfigure=args.reconfigure,
+            generator=campaign.generate_mid_leg_mission if args.mid_leg else None,
         )
     except KeyboardInterrupt:
         sys.stderr.write(

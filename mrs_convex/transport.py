@@ -801,6 +801,7 @@ def transport(
             "motion": motion.as_dict(),
             "safety": None if safety is None else safety.as_dict(),
             "dynamics": None if dynamics is None else dynamics.as_dict(),
+            "v0": None if v0 is None else [float(x) for x in as_point(v0, "v0")],
         },
     )
     logger.info(

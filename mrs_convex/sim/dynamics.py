@@ -220,7 +220,13 @@ class MotionModel:
 
 
 def limit_steps(
-    traj: object, dynamics: DynamicsParams, dt: float, *, carries: bool, tol: float = 1e-6
+    traj: object,
+    dynamics: DynamicsParams,
+    dt: float,
+    *,
+    carries: bool,
+    tol: float = 1e-6,
+    v0: object = None,
 ) -> dict[str, int]:
     """Steps of a run over the friction, ZMP and drive limits, kinematic or dynamic.
 
@@ -231,7 +237,9 @@ def limit_steps(
     dynamic model keeps ``eta mu g``, below it), over the drive limit
     when ``|a_k| > a_drive``, over the ZMP limit when the ZMP ``c_o - (h/g) a_k`` lies
     outside the support hull (transport; the hull of row 0, kept by the rigid
-    translation). The last row of a failed run integrates nothing and is not counted;
+    translation). The last row of a failed or stopped run integrates nothing and is not
+    counted (a stop in motion hands its velocity on; a braked stop's last row is at rest);
+    ``v0`` is the velocity before row 0 (default rest: a leg that goes on in motion);
     ``tol`` is relative (and absolute, m/s^2 and m) slack for the QP's verification.
 
     Parameters
@@ -254,11 +262,12 @@ def limit_steps(
     out = {"friction_steps": 0, "zmp_steps": 0, "drive_steps": 0}
     if cmd.shape[0] == 0:
         return out
-    if getattr(traj, "status", None) == "failed":
+    if getattr(traj, "status", None) in ("failed", "stopped"):
         cmd = cmd[:-1]
         if cmd.shape[0] == 0:
             return out
-    prev = np.vstack([np.zeros((1, cmd.shape[1])), cmd[:-1]])
+    first = np.zeros((1, cmd.shape[1])) if v0 is None else np.asarray(v0, float).reshape(1, -1)
+    prev = np.vstack([first, cmd[:-1]])
     a = (cmd - prev) / dt
     na = np.sqrt(np.add.reduce(a * a, axis=1))
     out["drive_steps"] = int(np.sum(na > dynamics.drive_accel * (1 + tol) + tol))
