@@ -58,24 +58,31 @@ The model
 
 Control (one QP per step)
 -------------------------
-Decision vector x = (v, w): the object's next velocity (= the carriers') and the mover's
-next world velocity. Nominal: v_nom = F_object of Eq. 4.1-4.3 (carriers, toward the
-waypoint; environment obstacles and failed robots repel), capped by the braking envelope
-sqrt(2 a_env d); w_nom = v_nom + u_rel with u_rel the mover's IAPF (Eq. 3.11) in the
-object's frame (obstacles: the other survivors, the failed robots and the environment
-obstacles, all relative to c_o), also capped by an envelope. Rows, all linear in x
-(the safety filter's machinery, :meth:`SafetyFilter._run_dynamic`):
+Decision vector x = (v, u / kappa): the object's next velocity (= the carriers') and the
+mover's next velocity *relative to the object*, scaled (its world velocity is v + u).
+Nominal: v_nom = F_object of Eq. 4.1-4.3 (carriers, toward the waypoint; environment
+obstacles and failed robots repel), capped by the braking envelope sqrt(2 a_env d);
+u_nom = the mover's IAPF (Eq. 3.11) in the object's frame (obstacles: the other
+survivors, the failed robots and the environment obstacles, all relative to c_o), capped
+by an envelope (and following it within ``APPROACH`` of the spot). Rows, all linear in x
+(the safety filter's machinery, :meth:`SafetyFilter._run_dynamic`, its verification and
+its brake fallback):
 
-* friction polygon |a_v| <= eta mu g phi (and the drive limit when smaller); ZMP rows of
-  the hull of the current supports (:class:`~mrs_convex.barriers.ZmpLimit`);
-* the mover's drive polygon |a_w| <= a_drive (world acceleration);
-* braking-aware barriers (:class:`~mrs_convex.barriers.BrakingBarrier`): carriers and
-  mover clear of environment obstacles and failed robots (world-fixed), the mover clear
-  of every carrier (relative rows, Jacobian (-g, g)), the mover inside the object
-  (keep-in in the object's frame) and inside the ZMP-disc cone above.
+* friction polygon |a_v| <= eta mu g phi (or the drive limit when smaller); the ZMP
+  rows of the hull of the current supports (:class:`~mrs_convex.barriers.ZmpLimit`);
+* the mover's drive polygon on its world acceleration a_v + a_u;
+* braking-aware barriers (:class:`~mrs_convex.barriers.BrakingBarrier`): carriers clear
+  of environment obstacles and failed robots (world-fixed; Jacobian (g, 0)), the mover
+  clear of them ((g, kappa g): its world displacement is the sum of both braking paths),
+  clear of every carrier, inside the object and inside the ZMP-disc cone ((0, kappa g):
+  rows in the object's frame).
 
-When no command satisfies every row the filter brakes both along their velocities
-(status ``"brake"``; never an unchecked command).
+The filter's braking policy brakes every block at one rate a_b <= min(the object's
+friction inradius, the ZMP braking limit, half the drive inradius); the scale
+kappa = a_drive_in / a_b - 1 makes the relative velocity brake at kappa a_b, so the
+mover's world braking a_b + kappa a_b stays within its drive. When no command satisfies
+every row the filter brakes both along their velocities (status ``"brake"``; never an
+unchecked command).
 
 The order (Sec. 3.6 generalised to a moving object)
 ---------------------------------------------------
@@ -815,7 +822,7 @@ class TransitionResult:
     ----------
     trajectory
         The kernel's record: ``positions`` (T, n, 2) of the survivors, ``centroid``,
-        ``command`` (T, 4) = (v, w), the state monitors (clearance from obstacles and
+        ``command`` (T, 4) = (v, u), the state monitors (clearance from obstacles and
         failed robots, robot clearance, boundary, balance).
     robot_ids
         The survivors, in row order.
@@ -878,6 +885,35 @@ class TransitionResult:
     @property
     def final_polygon(self) -> ConvexPolygon:
         return self.polygon0.translated(self.trajectory.centroid[-1] - self.polygon0.centroid)
+
+    #: The mission stage kind (plots and animations caption it).
+    stage_kind = "transition"
+    #: No temporary targets (not done on the move yet).
+    temporary_targets: tuple[Any, ...] = ()
+
+    @property
+    def centroid(self) -> FloatArray:
+        """(T, 2) the object's centroid, m."""
+        return self.trajectory.centroid
+
+    @property
+    def robots(self) -> FloatArray:
+        """(T, n, 2) the survivors, rows ``robot_ids``, m."""
+        return self.trajectory.positions
+
+    @property
+    def real_goal(self) -> FloatArray:
+        """The waypoint the object headed to (2,), m."""
+        return np.asarray(self.params.get("goal", (math.nan, math.nan)), dtype=float)
+
+    @property
+    def goal(self) -> FloatArray:
+        """(T, 2) the object's goal at every row (the waypoint), m."""
+        return np.repeat(self.real_goal[None], self.trajectory.t.shape[0], axis=0)
+
+    def polygon_at(self, k: int) -> ConvexPolygon:
+        """The object at row ``k``."""
+        return self.polygon0.translated(self.trajectory.centroid[k] - self.polygon0.centroid)
 
     @property
     def speed(self) -> FloatArray:
@@ -1125,6 +1161,7 @@ def transition(
             "dynamics": dynamics.as_dict(),
             "reposition": reposition.as_dict(),
             "transport": transport_iapf.as_dict(),
+            "goal": [float(x) for x in np.asarray(goal, dtype=float)],
         },
     )
     logger.info(

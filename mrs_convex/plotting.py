@@ -891,7 +891,7 @@ def mission_figure(
     rho = float(params["transport"]["rho_o"]) if rho_o is None else rho_o
     fig, ax = new_figure(figsize=figsize)
     draw_obstacles(ax, mission.obstacles, rho_o=rho)
-    legs = [s.result for s in mission.stages if s.kind == "transport"]
+    legs = [s.result for s in mission.stages if s.kind in ("transport", "transition")]
     _draw_legs(ax, legs, outlines=outlines)
     draw_object(ax, mission.polygon, label="object (start)", zorder=1.5, alpha=0.9)
     draw_robots(ax, mission.initial_positions, mission.robot_ids, r=r, size=10)
@@ -1140,7 +1140,7 @@ def _mission_timeline(run: Any) -> list[tuple[float, Any, Any]]:
     else:
         stages = [("transport", result)]
     for kind, res in stages:
-        if kind == "transport":
+        if kind in ("transport", "transition"):  # a transition: the object moves on
             for k, t in enumerate(np.asarray(res.t)):
                 items.append((float(t), res, ("transport", k)))
         else:
@@ -1366,6 +1366,8 @@ def _frame_state(res: Any, key: tuple, r: float) -> tuple[ConvexPolygon, list[in
         c_goal = np.asarray(res.real_goal, dtype=float)
         temp = goal if float(np.linalg.norm(goal - c_goal)) > 1e-9 else None
         caption = "transport" + (" (temporary target)" if temp is not None else "")
+        if getattr(res, "stage_kind", "") == "transition":
+            caption = "reconfiguration on the move"
         return res.polygon_at(k), list(res.robot_ids), res.robots[k], temp, caption
     _, m, k = key
     moves = _moves(res)

@@ -155,3 +155,44 @@ def test_on_the_move_holds_in_mujoco(missions: dict[str, mc.MissionResult]) -> N
     assert not np.any(rep.fell)
     assert float(np.max(rep.slip)) < 0.01
     assert float(np.max(rep.tilt)) < 0.5
+
+
+def test_scenario_and_campaign_carry_the_mode(tmp_path) -> None:
+    from mrs_convex import campaign as cp
+    from mrs_convex.scenario import Scenario, ScenarioError, load_scenario
+
+    sc = load_scenario("examples/on_the_move.toml")
+    assert sc.reconfigure == "on_the_move"
+    assert Scenario.from_dict(sc.to_dict()).reconfigure == "on_the_move"
+    doc = sc.to_dict()
+    doc["mission"]["reconfigure"] = "later"
+    with pytest.raises(ScenarioError, match="reconfigure"):
+        Scenario.from_dict(doc)
+    doc["mission"]["reconfigure"] = "on_the_move"
+    doc["dynamics"] = {**doc["dynamics"], "enabled": False}
+    with pytest.raises(ScenarioError, match="dynamics"):
+        Scenario.from_dict(doc)
+    # campaign: '-move' settings run the same missions with the mode written into them
+    assert cp._setting("on-move") == (True, True) and cp._moves("on-move")
+    assert not cp._moves("on") and cp._setting("off-kinematic") == (False, False)
+    spec = cp.generate_mid_leg_mission(2026, 3)
+    assert all("at_time" in f and "at_waypoint" not in f for f in spec["scenario"]["faults"])
+    assert 1.0 <= spec["campaign"]["fault_time"] <= 3.0
+    res = cp.run_campaign(
+        2, 1, tmp_path, safety="on", reconfigure="both", workers=0,
+        generator=_mode_generator, runner=_mode_runner, progress=False, plots=False,
+    )  # fmt: skip
+    seen = {(r["safety"], r["failure"]) for r in res.records}
+    assert seen == {("on", "pause"), ("on-move", "on_the_move")}
+    with pytest.raises(mc.InvalidInputError, match="dynamic"):
+        cp.run_campaign(1, 1, tmp_path / "x", reconfigure="on_the_move", dynamics="off",
+                        workers=0, progress=False, plots=False)  # fmt: skip
+
+
+def _mode_generator(seed: int, index: int) -> dict:
+    return {"scenario": {"kind": "mission"}, "campaign": {"n_robots": 4}}
+
+
+def _mode_runner(spec: dict, safety: bool) -> dict:
+    mode = spec["scenario"].get("mission", {}).get("reconfigure", "pause")
+    return {"success": True, "failure": mode}
