@@ -807,7 +807,7 @@ class TransitionController:
         who = "" if m is None else f" (robot {self.robot_ids[m]} repositioning)"
         return (
             f"the on-the-move transition did not finish within motion.max_time = "
-            f"{self.motion.max_time} s{who}"
+            f"{self.motion.max_time} s per moving survivor{who}"
         )
 
 
@@ -1030,7 +1030,9 @@ def transition(
         Table 3.1 (the mover, in the object's frame) and Table 4.1 (the object).
     motion, safety, dynamics
         ``dt``, ``goal_tol``, ``max_time`` (of the transition); the QP's clearance,
-        boundary margin and backend; the friction / ZMP / drive limits (required).
+        boundary margin and backend; the friction / ZMP / drive limits (required). The
+        transition may last ``motion.max_time`` per survivor that moves (the pause gives
+        every move that limit).
     t0
         Mission time of the fault, s.
     spots
@@ -1141,7 +1143,10 @@ def transition(
         Balance(np.zeros((0, 2)), range(n), survivors),
         _Progress(ctrl),
     ]
-    traj = simulate(ctrl, src, motion, np.zeros(2), safety=filt, monitors=monitors, t0=float(t0))
+    # the time limit of the pause's moves is motion.max_time per robot: the same budget
+    # here, motion.max_time per survivor that has to move (at least one)
+    budget = motion.replace(max_time=motion.max_time * max(1, len(ctrl.pending)))
+    traj = simulate(ctrl, src, budget, np.zeros(2), safety=filt, monitors=monitors, t0=float(t0))
     evs = sorted(events + ctrl.events + traj.events, key=lambda e: e.t)
     samples = np.asarray(ctrl.samples, dtype=float).reshape(-1, 7)
     result = TransitionResult(
