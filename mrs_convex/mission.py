@@ -945,24 +945,37 @@ class _MissionRun:
         self, newly: list[int], survivors: list[int], heading: int, where: str
     ) -> Failure | bool | None:
         """The on-the-move transition (:mod:`.onthemove`); ``False``: refused (pause)."""
-        from .onthemove import can_hold, zmp_radius
+        from .onthemove import can_hold, sweep_conflict, zmp_radius
 
         team = self.team
         dyn = self.on_the_move.keywords["dynamics"]  # type: ignore[union-attr]
         rel = team.q[[team.ids.index(k) for k in survivors]] - team.polygon.centroid
+        frel = team.q[[team.ids.index(k) for k in newly]] - team.polygon.centroid
         radius = zmp_radius(dyn) + dyn.zmp_margin
+        # the object's slowest braking on the move: a quarter of the drive's inradius
+        # (a_b <= half of it; the friction bound with a mover can halve it again)
+        a_slow = 0.25 * dyn.drive_accel * math.cos(math.pi / dyn.polygon_sides)
+        rho = float(self.on_the_move.keywords["reposition"].rho_c) + 0.05  # type: ignore[union-attr]
+        conflict = sweep_conflict(rel, frel, self.velocity, rho, a_slow, survivors)
+        reason = None
         if not can_hold(rel, radius):
+            reason = (
+                f"the survivors alone do not hold the ZMP disc (radius {radius:.3f} m) about "
+                f"the centroid without robots {newly}"
+            )
+        elif conflict is not None:
+            reason = (
+                f"robot {conflict[0]} lies in the sweep of failed robot {newly[conflict[1]]} "
+                "within the braking distance: it would collide on the move"
+            )
+        if reason is not None:
             self.events.append(
                 Event(
                     "pause_fallback",
                     "mrs",
                     team.t,
                     by=tuple(f"robot {k}" for k in newly),
-                    detail={
-                        "reason": f"the survivors alone do not hold the ZMP disc (radius "
-                        f"{radius:.3f} m) about the centroid without robots {newly}",
-                        "where": where,
-                    },
+                    detail={"reason": reason, "where": where},
                 )
             )
             logger.info("on the move refused at %s: pausing", where)

@@ -250,6 +250,37 @@ def zmp_disc_rows(others: FloatArray, radius: float, reach: float) -> tuple[Floa
     return np.concatenate(normals), np.concatenate(offsets)
 
 
+def sweep_conflict(
+    survivors: FloatArray,
+    failed: FloatArray,
+    velocity: FloatArray,
+    rho: float,
+    a_brake: float,
+    ids: Sequence[int],
+) -> tuple[int, int] | None:
+    """A survivor the object would drive into a failed robot before it could stop.
+
+    In the object's frame a failed robot f (world-fixed) moves along -v; a survivor p
+    with ``|cross(p - f, v^)| < rho`` and ``0 <= -(p - f) . v^ < v^2 / (2 a_b) + rho``
+    lies in its sweep within the braking distance: a carrier there collides whatever the
+    object does. Returns (survivor's number, row of the failed robot) or ``None``.
+    Positions relative to c_o, m; ``a_brake`` m/s^2.
+    """
+    speed = float(np.linalg.norm(velocity))
+    if speed <= 1e-9 or failed.shape[0] == 0:
+        return None
+    d = velocity / speed
+    reach = speed * speed / (2.0 * a_brake) + rho
+    for j, f in enumerate(failed):
+        r = survivors - f
+        along = -(r @ d)
+        perp = np.abs(r[:, 0] * d[1] - r[:, 1] * d[0])
+        hit = (along >= 0.0) & (along < reach) & (perp < rho)
+        if np.any(hit):
+            return int(ids[int(np.flatnonzero(hit)[0])]), j
+    return None
+
+
 def can_hold(supports: FloatArray, radius: float) -> bool:
     """Whether ``supports`` (relative to c_o) hold the disc of ``radius`` about c_o."""
     return support_margin(np.zeros(2), supports) >= radius - _TOL
