@@ -151,6 +151,8 @@ ZMP_SIDES = 8
 #: Half-size of the box about the mover in which the load bound holds, m.
 LOAD_BOX = 0.1
 _TOL = 1e-9
+#: The smallest load bound phi a move may start or go on with (below: queue_stuck).
+PHI_MIN = 0.05
 #: Distance to the spot below which the mover's desired speed is the braking envelope, m.
 APPROACH = 0.2
 
@@ -541,7 +543,7 @@ class TransitionController:
                 self.blocked[k] = "its spot is occupied (within rho_c)"
                 continue
             phi = self._bound(i)
-            if phi <= 0.05:
+            if phi <= PHI_MIN:
                 self.blocked[k] = f"it would carry almost all the load (phi = {phi:.3f})"
                 continue
             normals, offsets = zmp_disc_rows(others, self._radius(phi), self.reach)
@@ -609,7 +611,13 @@ class TransitionController:
                 if np.any(p - step < lo) or np.any(p + step > hi):
                     # a bound for the new box; never above the one the cone was built
                     # for (its disc radius rho_z phi_0 + delta must cover rho_z phi)
-                    self.phi = min(self.moves[-1].phi, self._bound(m))
+                    phi = min(self.moves[-1].phi, self._bound(m))
+                    if phi <= PHI_MIN:  # the mover could carry (almost) all the load
+                        k = self.robot_ids[m]
+                        self.blocked = {k: f"it would carry almost all the load (phi = {phi:.3f})"}
+                        self.stuck = True  # ends the run: kind queue_stuck (no 0 / 0)
+                    else:
+                        self.phi = phi
         if self.src.mover is None and self.pending and not self.stuck:
             self._start_next()
 
