@@ -2211,6 +2211,8 @@ def _plot_stats(stats: Mapping[str, _SettingStats], out: Path) -> list[Path]:
         "on": "tab:blue",
         "off": "tab:orange",
         "on-kinematic": "tab:green",
+        "on-move": "tab:purple",
+        "off-move": "tab:brown",
         "off-kinematic": "tab:red",
     }
     paths: list[Path] = []
