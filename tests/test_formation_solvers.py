@@ -171,10 +171,65 @@ def test_large_team_starts_and_polish() -> None:
     labels = [label for label, _ in structured_starts(prob, 12)]
     assert labels[0] == "rings" and sum(lab.startswith("hex") for lab in labels) == 5
     assert not any(lab.startswith(("shape", "circle")) for lab in labels)
-    assert default_starts(n) == 12 and default_kicks(n) == 24 and default_kicks(20) == 0
+    assert default_starts(n) == 12 and default_kicks(n) == 48 and default_kicks(20) == 0
+    assert default_starts(50) == 16 and default_kicks(61) == 0
     plain = solve_formation(poly, n, starts=12)  # the same starts, no polish
     res = solve_formation(poly, n)
-    assert sum(s["start"].startswith("kick") for s in res.starts) == 24
+    assert sum(s["start"].startswith("kick") for s in res.starts) == 48
+    assert res.starts[-1]["start"].startswith("refine(")
     assert res.max_violation <= 1e-6
     assert res.objective >= plain.objective - 1e-9
     assert res.objective > plain.objective * (1 + 1e-4)  # measured +0.12 % on this instance
+
+
+def test_large_team_default_reaches_ipopt_reference() -> None:
+    # issue 17: seeded n = 30 instance 3 of the benchmark (random_instance(30, 3)). The
+    # best of 30-start IPOPT (CasADi, exact Eq. 2.12; docs/bench/formation_i17.json)
+    # reached 110.73863; the former default (12 starts + 24 Gaussian kicks) 110.32024
+    # (0.99622 of it); 12 starts alone 110.32024. Measured with the four-move polish:
+    # 110.79997 (1.00055 of IPOPT's best), from a kick.
+    n = 30
+    poly = random_instance(n, 3)
+    res = solve_formation(poly, n)
+    assert res.max_violation <= VERIFY_TOL
+    assert res.objective >= 110.7999
+    assert res.objective >= 110.73863  # the IPOPT peer's best
+    assert res.start.startswith(("kick", "refine"))
+
+
+def test_small_team_default_unchanged() -> None:
+    # n <= 20 takes none of the large-team path (no kicks, no refine, SCP at ftol 1e-9):
+    # the default's objectives are those measured before it (docs/bench/formation_i17.json,
+    # n = 12 instances 0 and 2 of the benchmark).
+    for i, ref in ((0, 29.51888133121139), (2, 34.02534222678659)):
+        res = solve_formation(random_instance(12, i), 12)
+        assert res.objective == pytest.approx(ref, rel=1e-12, abs=0.0)
+        assert not any(s["start"].startswith(("kick", "refine")) for s in res.starts)
+        assert len(res.starts) == 30
+
+
+def test_polish_moves() -> None:
+    # the four kicks of the large-team polish keep the shape; reinsert moves one of the
+    # robots nearest c_o into the object's largest sampled hole
+    from mrs_convex.formation.polish import KICK_MOVES, REINSERT_INNER
+    from mrs_convex.formation.problem import FormationProblem
+
+    n = 24
+    prob = FormationProblem.create(random_instance(n, 0), n)
+    q = solve_formation(prob.polygon, n, starts=1).positions
+    rng = np.random.default_rng(5)
+    names = [name for name, _ in KICK_MOVES]
+    assert names == ["gauss(0.15)", "local(0.6, 3)", "gauss(0.25)", "reinsert"]
+    for _, move in KICK_MOVES:
+        out = move(rng, q, prob)
+        assert out.shape == q.shape and not np.array_equal(out, q)
+    out = dict(KICK_MOVES)["reinsert"](rng, q, prob)
+    shift = np.linalg.norm(out - q, axis=1)
+    moved = int(np.argmax(shift))
+    inner = np.argsort(np.linalg.norm(q - prob.centroid, axis=1))[:REINSERT_INNER]
+    assert moved in inner and shift[moved] > prob.params.d_r
+    others = np.delete(q, moved, axis=0)
+    gap_new = np.min(np.linalg.norm(others - out[moved], axis=1))
+    assert gap_new > 0.5 * prob.params.d_r
+    local = dict(KICK_MOVES)["local(0.6, 3)"](rng, q, prob)
+    assert np.sum(np.any(local != q, axis=1)) < n  # only the cluster moved

@@ -28,16 +28,17 @@ Methods and backends
 Starts
 ------
 ``starts=None`` is the *quality* default, :func:`default_starts` (n): 30 starts up to
-20 robots, 12 from 21 to 60, fewer above (1 at n = 100) so that n = 100 solves in
+20 robots, 12 from 21 to 40, 16 from 41 to 60, fewer above (1 at n = 100) so that n = 100 solves in
 about a second. ``starts=k`` runs exactly ``k`` starts. The start set is deterministic
 (:func:`~.problem.structured_starts`: up to 20 robots scaled/rotated copies of the
 object's shape and of a circle about c_o, nested rings, then random formations from
 ``seed``; above 20 robots nested rings, hexagonal packings clipped to the object
 boundary first, and random formations); with ``initial=``, the given positions are
 start 0 (labelled ``"initial"``). From 21 to 60 robots the quality default then polishes
-the three best distinct results by iterated local search (:func:`default_kicks` SCP runs
-from Gaussian perturbations of 0.15 d_r, labelled ``"kick(k)"``). The result's ``start``
-names the winner.
+the three best distinct results by iterated local search (:mod:`.polish`:
+:func:`default_kicks` SCP runs from four kinds of perturbation, labelled ``"kick(k)"``,
+then one full-tolerance run from the best, ``"refine(<label>)"``). The result's
+``start`` names the winner.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ from ..exceptions import InfeasibleError, InvalidInputError, SolverError
 from ..geometry import ConvexPolygon, as_points
 from ..params import FormationParams
 from .global_opt import FormationBound
+from .polish import SEARCH_FTOL, perturbation_polish, refine_best
 from .problem import (
     LARGE_TEAM_N,
     VERIFY_TOL,
@@ -98,84 +100,38 @@ def default_starts(n_robots: int) -> int:
     30 starts for n <= 20 (measured at n = 12 on 20 benchmark instances: 10 starts reach
     >= 0.999 of the 30-start SLSQP optimum on 85 %, 20 on 95 %, 30 on 100 %; with 30,
     ``mrs-convex bench formation --sizes 12 --instances 20`` gave a median 97 ms against
-    11.5 s for 30-start SLSQP); 12 starts from 21 to 60 robots (the large-team start
-    set, :func:`~.problem.large_team_starts`), followed by :func:`default_kicks`
-    perturbation-polish runs; then ``max(1, ceil(100 / n))`` (1 at n = 100, the nested
+    11.5 s for 30-start SLSQP); from 21 to 60 robots the large-team start set
+    (:func:`~.problem.large_team_starts`), 12 starts up to 40 robots and 16 from 41 to
+    60, each followed by :func:`default_kicks` perturbation-polish runs (at n = 50 on
+    20 benchmark instances, 16 starts reached >= 0.999 of 30-start IPOPT on 19 against
+    18 with 12, for 15 % more time; at n = 30 12 starts already reach 19 of 20 and the
+    time budget is tighter); then ``max(1, ceil(100 / n))`` (1 at n = 100, the nested
     rings, so that n = 100 stays within 2 s; each further start costs about 0.6 s there).
     """
     if n_robots <= LARGE_TEAM_N:
         return 30
-    if n_robots <= 60:
+    if n_robots <= 40:
         return 12
+    if n_robots <= 60:
+        return 16
     return max(1, math.ceil(100 / n_robots))
-
-
-#: Perturbation scale of the polish, in units of d_r (see :func:`_perturbation_polish`).
-KICK_SCALE = 0.15
-#: Number of iterated-local-search chains of the polish (the best distinct start results).
-KICK_CHAINS = 3
 
 
 def default_kicks(n_robots: int) -> int:
     """Perturbation-polish runs of the quality default: 0 up to 20 robots (the
-    formations of small teams are unchanged), 24 from 21 to 60, 0 above (time budget
+    formations of small teams are unchanged), 48 from 21 to 60, 0 above (time budget
     of n = 100).
 
     Measured against the best of 30-start IPOPT (CasADi) on the benchmark's random
-    objects (2-core Xeon, other jobs running): at n = 50, 12 starts alone reached 0.9937,
-    0.9929, 0.9991 of it; with 24 kicks over 3 chains 0.9974, 0.9973, 0.99995 in 15-20 s
-    against IPOPT's 200-270 s; a single chain (12 + 8) reached 0.9971, 0.9963, 0.9992.
+    objects (20 instances per size, 2-core Xeon): 48 kicks of the four moves of
+    :mod:`.polish` reached >= 0.999 of it on 19 of 20 at n = 30 (24 Gaussian kicks: 16)
+    and, after 16 starts, 19 of 20 at n = 50 (12 starts and 24 kicks: 15), in 1.4x
+    (n = 30) and 1.7x (n = 50) the former CPU time. More kicks did not help the worst
+    n = 50 instance (0.99808 with 48, 64 or 80).
     """
     if n_robots <= LARGE_TEAM_N or n_robots > 60:
         return 0
-    return 24
-
-
-def _perturbation_polish(
-    problem: FormationProblem, runs: list[tuple[str, Any]], sub: Any, kicks: int, seed: int
-) -> list[tuple[str, Any]]:
-    """Iterated local search from the best verified starts (large teams).
-
-    :data:`KICK_CHAINS` chains start at the best distinct verified start results; kicks go
-    round-robin over the chains. Each kick perturbs the chain's best formation by
-    Gaussian noise of standard deviation :data:`KICK_SCALE` ``* d_r`` per coordinate and runs SCP
-    from it (feasibility is restored first); an improvement becomes the chain's best.
-    For large teams SCP from a random start stops at a strict local optimum of a jammed
-    packing (small kicks of 0.005-0.05 d_r return to it), while better packings (robots
-    moved between layers) lie about 0.15 d_r away.
-    """
-    from .scp import scp_from_start
-
-    chains_n = KICK_CHAINS
-    ok = [
-        (run.objective, run.positions)
-        for _, run in runs
-        if run.positions is not None and problem.max_violation(run.positions) <= VERIFY_TOL
-    ]
-    ok.sort(key=lambda t: -t[0])
-    chains: list[list[Any]] = []
-    for f, q in ok:
-        if all(abs(f - g) > 1e-6 * abs(f) for g, _ in chains):
-            chains.append([f, q])
-        if len(chains) == chains_n:
-            break
-    if not chains:
-        return []
-    rng = np.random.default_rng([seed, 2])
-    out = []
-    sigma = KICK_SCALE * problem.params.d_r
-    for k in range(kicks):
-        chain = chains[k % len(chains)]
-        q0 = chain[1] + rng.normal(scale=sigma, size=chain[1].shape)
-        run = scp_from_start(problem, q0, sub)
-        out.append((f"kick({k})", run))
-        if (
-            run.positions is not None
-            and run.objective > chain[0] + 1e-12
-            and problem.max_violation(run.positions) <= VERIFY_TOL
-        ):
-            chain[0], chain[1] = run.objective, run.positions
-    return out
+    return 48
 
 
 def solve_formation(
@@ -290,13 +246,17 @@ def solve_formation(
         sub = make_subproblem(problem, backend)
         backend_name = sub.name
         build0 = time.perf_counter() - t0 - sub.times.build  # construction outside times
+        kicks = default_kicks(n) if starts is None else 0
+        scp_opts = {"ftol": SEARCH_FTOL} if kicks else {}
         runs = []
         for label, q0 in start_list:
-            run = scp_from_start(problem, q0, sub)
+            run = scp_from_start(problem, q0, sub, **scp_opts)
             runs.append((label, run))
-        kicks = default_kicks(n) if starts is None else 0
         if kicks:
-            runs += _perturbation_polish(problem, runs, sub, kicks, int(seed))
+            # large-team quality path (polish module docstring): the multi-start above
+            # ran at the search tolerance, then kicks, then one full-tolerance refine
+            runs += perturbation_polish(problem, runs, sub, kicks, int(seed))
+            runs += refine_best(problem, runs, sub)
         times = {
             "build": sub.times.build + max(build0, 0.0),
             "solve": sub.times.solve,
