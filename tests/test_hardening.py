@@ -594,8 +594,8 @@ def test_cli_simulate_bad_scenarios_write_nothing(tmp_path_factory, capsys, muta
     for path, action, value in mutations:
         try:
             doc = _mutate(doc, path, action, value)
-        except (KeyError, IndexError, TypeError):
-            continue
+        except (KeyError, IndexError, TypeError, ValueError):
+            continue  # an earlier mutation removed or replaced the parent (or made it an array)
     try:
         text = _toml(doc)
     except MrsConvexError:  # not expressible in TOML (nan, None...): write its repr
