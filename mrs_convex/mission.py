@@ -36,7 +36,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,6 +53,9 @@ from .params import (
     check_step_budget,
 )
 from .util import check_obstacles, check_type, finite_or_none, obstacle_dict
+
+if TYPE_CHECKING:
+    from .transport import TransportResult
 
 __all__ = [
     "PACKAGE_DYNAMICS",
@@ -1011,6 +1014,17 @@ class _MissionRun:
             )
         return None
 
+    def _record_leg(self, team: _Team, leg: int, tr: TransportResult) -> float:
+        """Append a transport leg's stage, events and margins; move the team to its end."""
+        t1 = _end_time(tr, team.t)
+        self.stages.append(MissionStage("transport", leg, team.t, t1, tr, tuple(team.ids)))
+        self.events.extend(tr.events)
+        self.margins.update(tr)
+        team.polygon = tr.final_polygon
+        team.q = np.array(tr.final_robots, dtype=float)
+        team.t = t1
+        return t1
+
     def _brake_to_rest(self, heading: int) -> Failure | None:
         """Before a pause from motion: a leg that only brakes to rest (dynamics)."""
         if float(np.linalg.norm(self.velocity)) == 0.0:
@@ -1026,13 +1040,7 @@ class _MissionRun:
             t_stop=team.t,
             v0=self.velocity,
         )
-        t1 = _end_time(tr, team.t)
-        self.stages.append(MissionStage("transport", heading, team.t, t1, tr, tuple(team.ids)))
-        self.events.extend(tr.events)
-        self.margins.update(tr)
-        team.polygon = tr.final_polygon
-        team.q = np.array(tr.final_robots, dtype=float)
-        team.t = t1
+        t1 = self._record_leg(team, heading, tr)
         self.velocity = np.zeros(2)
         if tr.success or _paused(tr):
             return None
@@ -1227,13 +1235,7 @@ class _MissionRun:
                     if tr.stopped and cmd.shape[0] >= 2
                     else (self.velocity if tr.stopped else np.zeros(2))
                 )
-            t1 = _end_time(tr, team.t)
-            self.stages.append(MissionStage("transport", leg, team.t, t1, tr, tuple(team.ids)))
-            self.events.extend(tr.events)
-            self.margins.update(tr)
-            team.polygon = tr.final_polygon
-            team.q = np.array(tr.final_robots, dtype=float)
-            team.t = t1
+            self._record_leg(team, leg, tr)
             if tr.success:
                 if not _has_goal_event(tr):
                     self.events.append(
