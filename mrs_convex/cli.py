@@ -582,6 +582,20 @@ def _add_simulate(sub: Any) -> None:
         default=None,
         help="friction coefficient robot tops / object (default: the file's, else 0.5)",
     )
+    p.add_argument(
+        "--drive-accel",
+        type=float,
+        default=None,
+        help="the robots' drive acceleration limit, m/s^2 (default: the file's [dynamics] "
+        "drive_accel, else 3.0)",
+    )
+    p.add_argument(
+        "--eta",
+        type=float,
+        default=None,
+        help="safety factor on friction, |a| <= eta mu g, in (0, 1] (default: the file's, "
+        "else 0.75)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--force",
@@ -753,20 +767,27 @@ def _write_manifest(out: Path, names: Sequence[str], scenario: Any) -> None:
 
 
 def _object_overrides(scenario: Any, args: argparse.Namespace) -> Any:
-    """The scenario with ``--mass``, ``--com-height`` and ``--mu`` applied to its dynamics
-    (they override the file's ``[object]`` / ``[dynamics]`` values)."""
+    """The scenario with ``--mass``, ``--com-height``, ``--mu``, ``--drive-accel`` and
+    ``--eta`` applied to its dynamics (they override the file's ``[object]`` /
+    ``[dynamics]`` values; issue 12 item 1)."""
     import dataclasses
 
     from .exceptions import InvalidInputError
 
-    pairs = (("object_mass", args.mass), ("com_height", args.com_height), ("mu", args.mu))
+    pairs = (
+        ("object_mass", args.mass),
+        ("com_height", args.com_height),
+        ("mu", args.mu),
+        ("drive_accel", args.drive_accel),
+        ("eta", args.eta),
+    )
     changes = {k: v for k, v in pairs if v is not None}
     if not changes:
         return scenario
     try:
         dyn = scenario.dynamics.replace(**changes)
     except InvalidInputError as exc:
-        raise CliError(f"--mass / --com-height / --mu: {exc}") from exc
+        raise CliError(f"--mass / --com-height / --mu / --drive-accel / --eta: {exc}") from exc
     return dataclasses.replace(scenario, dynamics=dyn)
 
 
@@ -781,7 +802,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         import dataclasses
 
         scenario = dataclasses.replace(scenario, motion=scenario.motion.replace(escape=args.escape))
-    scenario = _object_overrides(scenario, args)  # --mass / --com-height / --mu
+    scenario = _object_overrides(scenario, args)  # --mass, --com-height, --mu, --drive-accel, --eta
     if args.reconfigure is not None:
         import dataclasses
 

@@ -238,6 +238,14 @@ def test_object_mass_com_height_and_mu_in_the_object_table_and_on_the_cli(tmp_pa
     args = build_parser().parse_args(["simulate", str(p), "--out", "x", "--mass", "-3"])
     with pytest.raises(CliError, match="object_mass"):
         _object_overrides(sc, args)
+    # the drive limit and the friction safety factor too
+    argv = ["simulate", str(p), "--out", "x", "--drive-accel", "2.0", "--eta", "0.5"]
+    d = _object_overrides(sc, build_parser().parse_args(argv)).dynamics
+    assert (d.drive_accel, d.eta, d.mu) == (2.0, 0.5, 0.8)
+    assert d.friction_accel == pytest.approx(0.5 * 0.8 * 9.81)
+    args = build_parser().parse_args(["simulate", str(p), "--out", "x", "--eta", "1.5"])
+    with pytest.raises(CliError, match=r"--eta.*eta must be in \(0, 1\]"):
+        _object_overrides(sc, args)
 
 
 def test_follow_caps_the_speed_at_the_turn_rate_of_the_field() -> None:
