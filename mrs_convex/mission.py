@@ -45,6 +45,7 @@ from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin
 from .params import (
+    RECONFIGURE_MODES,
     DynamicsParams,
     FormationParams,
     IAPFParams,
@@ -80,10 +81,6 @@ FloatArray = NDArray[np.float64]
 
 #: Stage kinds of a mission, in the order they can occur.
 STAGE_KINDS = ("formation", "reconfiguration", "transition", "transport")
-
-#: How a mission reconfigures after a fault (``run_mission(..., reconfigure=)``): the
-#: thesis's pause-reconfigure-resume (the default) or on the move (:mod:`.onthemove`).
-RECONFIGURE_MODES = ("pause", "on_the_move")
 
 
 @dataclass(frozen=True)
@@ -536,8 +533,11 @@ def run_mission(
         resumes. ``"on_the_move"`` (needs ``dynamics``; no co-simulation): a fault that is
         not at the last waypoint starts a transition in which the survivors reposition
         under the moving object (:func:`mrs_convex.onthemove.transition`); when the
-        survivors alone cannot hold the object's ZMP disc without the failed robots, the
-        object brakes and the pause runs instead (a ``pause_fallback`` event).
+        survivors alone cannot hold the object's ZMP disc without the failed robots, or
+        a survivor lies in a failed robot's sweep within the braking distance, the
+        object brakes and the pause runs instead (a ``pause_fallback`` event). The
+        transition's QP is its controller, so it runs with the safety filter's rows even
+        when ``safety`` is off (``SafetyParams()`` then).
 
     Returns
     -------
@@ -840,7 +840,7 @@ class _MissionRun:
     on_the_move: Callable[..., Any] | None = None  # onthemove.transition with the parameters
     margins: _Margins = field(default_factory=lambda: _Margins())
     reached_last: bool = False
-    goal_fixed: dict[int, bool] = field(default_factory=dict)
+    goal_fixed: dict[tuple[int, tuple[int, ...]], bool] = field(default_factory=dict)
     #: The blocked-goal rule (``motion.escape == "planned"``): ``(keep, d_r)`` -- the
     #: transport's collision range (rho_c, or the filter's clearance when larger) and the
     #: formation's d_r -- or ``None`` (the thesis's mission).
@@ -1110,7 +1110,8 @@ class _MissionRun:
         blocked = _goal_blockers(team, wp.position, self._all_obstacles(), keep)
         if not blocked:
             return None
-        if self.goal_fixed.get(leg, False):
+        formation = (leg, tuple(team.ids))  # one re-formation per leg and formation
+        if self.goal_fixed.get(formation, False):
             return Failure(
                 "no_path",
                 team.t,
@@ -1120,7 +1121,10 @@ class _MissionRun:
                 f"{', '.join(blocked)} also after the reconfiguration for it",
                 stage=name,
             )
-        self.goal_fixed[leg] = True
+        self.goal_fixed[formation] = True
+        why = self._brake_to_rest(leg)  # on the move: re-form under a still object
+        if why is not None:
+            return why
         c = team.polygon.centroid
         shift = wp.position - c
         standing = [o for o in team.failed_obs if bool(team.polygon.contains(o.position))]

@@ -121,13 +121,34 @@ from .balance import support_margin
 from .barriers import AccelerationPolygon, Barrier, RowFamily, Rows, ZmpLimit, polygon_directions
 from .events import Event, Failure
 from .exceptions import InvalidInputError
-from .geometry import ConvexPolygon, Obstacle, balance_halfplanes, convex_hull, obstacle_array
+from .geometry import (
+    ConvexPolygon,
+    Obstacle,
+    as_point,
+    as_points,
+    balance_halfplanes,
+    convex_hull,
+    obstacle_array,
+)
 from .iapf import robot_forces, transport_forces
-from .params import DynamicsParams, FormationParams, IAPFParams, MotionParams, SafetyParams
+from .params import (
+    RECONFIGURE_MODES,
+    DynamicsParams,
+    FormationParams,
+    IAPFParams,
+    MotionParams,
+    SafetyParams,
+)
 from .sim.loop import Command, State, simulate
 from .sim.monitors import Balance, Boundary, Clearance, Monitor
 from .sim.trajectory import Trajectory, Violation
-from .util import finite_or_none, jsonable, obstacle_dict
+from .util import (
+    check_robot_ids,
+    check_robot_number,
+    finite_or_none,
+    jsonable,
+    obstacle_dict,
+)
 
 __all__ = [
     "RECONFIGURE_MODES",
@@ -143,8 +164,6 @@ logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
-#: The mission's reconfiguration modes: the thesis's pause-reconfigure-resume, or on the move.
-RECONFIGURE_MODES = ("pause", "on_the_move")
 
 #: Sides of the K-gons that enclose the ZMP disc (load bound and balance cones).
 ZMP_SIDES = 8
@@ -1084,7 +1103,8 @@ def transition(
     Raises
     ------
     InvalidInputError
-        Dynamics disabled, fewer than 3 survivors, bad spots.
+        Dynamics disabled, fewer than 3 survivors, bad spots, robots / robot_ids / failed /
+        goal of the wrong shape or type, failed robots not among ``robot_ids``.
     """
     if dynamics is None or not dynamics.enabled:
         raise InvalidInputError(
@@ -1096,9 +1116,15 @@ def transition(
     reposition = reposition or IAPFParams()
     transport_iapf = transport_iapf or IAPFParams.transport()
     formation = (formation or FormationParams()).for_reconfiguration()
-    q = np.array(robots, dtype=float)
-    ids = [int(k) for k in robot_ids]
-    fl = [int(k) for k in failed]
+    if not isinstance(polygon, ConvexPolygon):
+        polygon = ConvexPolygon(polygon)
+    q = as_points(robots, "robots")
+    ids = list(check_robot_ids(robot_ids, q.shape[0]))
+    fl = [check_robot_number(k, "failed") for k in failed]
+    unknown = sorted(set(fl) - set(ids))
+    if unknown:
+        raise InvalidInputError(f"failed robots {unknown} are not among robot_ids {ids}")
+    goal = as_point(goal, "goal")
     survivors = [k for k in ids if k not in fl]
     if len(survivors) < 3:
         raise InvalidInputError(f"on the move needs >= 3 survivors, got {survivors}")

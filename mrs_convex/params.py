@@ -29,6 +29,7 @@ from .exceptions import InvalidInputError
 __all__ = [
     "DEFAULT_MAX_STEPS",
     "ESCAPE_MODES",
+    "RECONFIGURE_MODES",
     "DynamicsParams",
     "FormationParams",
     "IAPFParams",
@@ -42,6 +43,11 @@ __all__ = [
 #: 15 000 (30 s / 2 ms); a typo such as ``dt = 1e-9`` would ask for 3 x 10^10 and run
 #: for days, so it is refused unless the limit is raised explicitly.
 DEFAULT_MAX_STEPS = 1_000_000
+
+#: How a mission reconfigures after a fault (``run_mission(..., reconfigure=)``): the
+#: thesis's pause-reconfigure-resume (the default) or on the move
+#: (:mod:`mrs_convex.onthemove`, beyond the thesis: its Sec. 6.2 future work).
+RECONFIGURE_MODES = ("pause", "on_the_move")
 
 
 def check_step_budget(max_time: float, dt: float, max_steps: int, what: str) -> int:

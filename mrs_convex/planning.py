@@ -1891,7 +1891,7 @@ def pinch_exit(
         if space.bounded and float(np.min(space.bound_clearance(p))) < 0.0:
             return None
         if space.segment_clearance(s, p) < -params.tol:
-            continue
+            return None  # every later p's segment contains this one: it cannot clear
         return p
     return None
 

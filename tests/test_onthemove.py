@@ -196,3 +196,25 @@ def _mode_generator(seed: int, index: int) -> dict:
 def _mode_runner(spec: dict, safety: bool) -> dict:
     mode = spec["scenario"].get("mission", {}).get("reconfigure", "pause")
     return {"success": True, "failure": mode}
+
+
+def test_transition_bad_input_names_the_argument() -> None:
+    """transition() refuses unknown failed robots and mis-shaped robots / goal with the
+    package's InvalidInputError (not a list.index ValueError or an IndexError)."""
+    from mrs_convex.exceptions import InvalidInputError
+    from mrs_convex.geometry import ConvexPolygon
+    from mrs_convex.onthemove import transition
+    from mrs_convex.params import DynamicsParams
+
+    poly = ConvexPolygon([[-2, -1.5], [2, -1.5], [2, 1.5], [-2, 1.5]])
+    q = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [0, 0.5]], float)
+    ids = [1, 2, 3, 4, 5]
+    cases = [
+        ((q, ids, [9], [5, 0]), r"failed robots \[9\] are not among robot_ids"),
+        ((q[:4], ids, [1], [5, 0]), "robot_ids has 5 entries for 4 robots"),
+        ((q, ids, [1], [1, 2, 3]), r"goal must have shape \(2,\)"),
+        ((q, ids, [0], [5, 0]), "failed must be a robot number"),
+    ]
+    for args, match in cases:
+        with pytest.raises(InvalidInputError, match=match):
+            transition(poly, *args, dynamics=DynamicsParams())

@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidInputError
 from ..geometry import ConvexPolygon, convex_hull
@@ -226,7 +226,7 @@ def limit_steps(
     *,
     carries: bool,
     tol: float = 1e-6,
-    v0: object = None,
+    v0: ArrayLike | None = None,
 ) -> dict[str, int]:
     """Steps of a run over the friction, ZMP and drive limits, kinematic or dynamic.
 
@@ -239,7 +239,8 @@ def limit_steps(
     outside the support hull (transport; the hull of row 0, kept by the rigid
     translation). The last row of a failed or stopped run integrates nothing and is not
     counted (a stop in motion hands its velocity on; a braked stop's last row is at rest);
-    ``v0`` is the velocity before row 0 (default rest: a leg that goes on in motion);
+    ``v0`` is the velocity before row 0 (default rest; pass it for a leg that starts in
+    motion);
     ``tol`` is relative (and absolute, m/s^2 and m) slack for the QP's verification.
 
     Parameters
