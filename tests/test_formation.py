@@ -55,9 +55,7 @@ def test_objective_ignores_row_order_at_angle_ties() -> None:
 
 # Points on a coarse grid about a grid centroid: many robots share a ray from c_o (and
 # some coincide), the cases where the order of the rows could leak into the polygon.
-_grid_points = st.lists(
-    st.tuples(st.integers(-3, 3), st.integers(-3, 3)), min_size=3, max_size=9
-)
+_grid_points = st.lists(st.tuples(st.integers(-3, 3), st.integers(-3, 3)), min_size=3, max_size=9)
 
 
 @settings(max_examples=150, deadline=None)
