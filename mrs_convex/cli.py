@@ -328,24 +328,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.instances is not None and args.instances <= 0:
         raise CliError(f"--instances must be positive, got {args.instances}")
-    if args.kind == "campaign-memory":
-        from .bench.campaign_memory import bench_campaign_memory, format_campaign_memory
-
+    if args.kind in ("campaign-memory", "physics"):  # their own runner, table and JSON only
+        if args.kind == "campaign-memory":
+            from .bench.campaign_memory import bench_campaign_memory as run
+            from .bench.campaign_memory import format_campaign_memory as fmt
+        else:
+            from .bench.physics import bench_physics as run
+            from .bench.physics import format_physics as fmt
         if args.plot:
-            raise CliError("--plot is not available for campaign-memory (use --json)")
-        report = bench_campaign_memory(args.sizes, quick=args.quick)
-        sys.stdout.write(format_campaign_memory(report) + "\n")
-        if args.json:
-            write_atomic(args.json, json.dumps(report, indent=2) + "\n")
-            sys.stdout.write(f"wrote {args.json}\n")
-        return 0
-    if args.kind == "physics":
-        from .bench.physics import bench_physics, format_physics
-
-        if args.plot:
-            raise CliError("--plot is not available for physics (use --json)")
-        report = bench_physics(args.sizes, quick=args.quick)
-        sys.stdout.write(format_physics(report) + "\n")
+            raise CliError(f"--plot is not available for {args.kind} (use --json)")
+        report = run(args.sizes, quick=args.quick)
+        sys.stdout.write(fmt(report) + "\n")
         if args.json:
             write_atomic(args.json, json.dumps(report, indent=2) + "\n")
             sys.stdout.write(f"wrote {args.json}\n")
