@@ -191,7 +191,11 @@ class _Builder:
 # -- one stage each -------------------------------------------------------------------------
 
 
-def _transport(b: _Builder, d: Mapping[str, Any], label: str, where: str) -> None:
+def _per_step(
+    d: Mapping[str, Any], where: str, object_what: str
+) -> tuple[FloatArray, tuple[int, ...], FloatArray, FloatArray, ConvexPolygon]:
+    """``t``, ``robot_ids``, ``robots`` (T, n, 2), ``centroid`` (T, 2) and ``polygon0`` of a
+    stage logged step by step (a transport leg, an on-the-move transition)."""
     t = _array(_need(d, "t", where, "per-step times"), (None,), where, "t")
     T = t.shape[0]
     ids = _ids(_need(d, "robot_ids", where, "robot numbers"), where)
@@ -199,10 +203,13 @@ def _transport(b: _Builder, d: Mapping[str, Any], label: str, where: str) -> Non
         _need(d, "robots", where, "per-step robot positions"), (T, len(ids), 2), where, "robots"
     )
     c = _array(_need(d, "centroid", where, "per-step object centroid"), (T, 2), where, "centroid")
-    poly = _polygon(
-        _need(d, "polygon0", where, "the object at the start of the leg"), where, "polygon0"
-    )
-    state = np.full((T, len(ids)), SUPPORT, dtype=np.int8)
+    poly = _polygon(_need(d, "polygon0", where, object_what), where, "polygon0")
+    return t, ids, q, c, poly
+
+
+def _transport(b: _Builder, d: Mapping[str, Any], label: str, where: str) -> None:
+    t, ids, q, c, poly = _per_step(d, where, "the object at the start of the leg")
+    state = np.full((t.shape[0], len(ids)), SUPPORT, dtype=np.int8)
     b.add("transport", label, t, ids, q, state, c, poly, where)
 
 
@@ -252,14 +259,8 @@ def _reconfiguration(b: _Builder, d: Mapping[str, Any], label: str, where: str) 
 
 
 def _transition(b: _Builder, d: Mapping[str, Any], label: str, where: str) -> None:
-    t = _array(_need(d, "t", where, "per-step times"), (None,), where, "t")
+    t, ids, q, c, poly = _per_step(d, where, "the object at the fault")
     T = t.shape[0]
-    ids = _ids(_need(d, "robot_ids", where, "robot numbers"), where)
-    q = _array(
-        _need(d, "robots", where, "per-step robot positions"), (T, len(ids), 2), where, "robots"
-    )
-    c = _array(_need(d, "centroid", where, "per-step object centroid"), (T, 2), where, "centroid")
-    poly = _polygon(_need(d, "polygon0", where, "the object at the fault"), where, "polygon0")
     moves = _need(d, "moves", where, "who moved when")
     if not isinstance(moves, list):
         raise InvalidInputError(f"{where}: 'moves' must be a list; {_HINT}")
