@@ -936,12 +936,7 @@ class _MissionRun:
         team.keep(survivors, _survivor_positions(res, team.ids, survivors))
         team.t = t1
         if not res.success:
-            return _wrap(
-                res.failure_record,
-                f"reconfiguration at {where} failed: {res.failure}",
-                f"reconfiguration at {where}",
-                t1,
-            )
+            return _reconfiguration_failed(res, where, t1)
         return None
 
     def _on_the_move(
@@ -1195,12 +1190,7 @@ class _MissionRun:
         team.keep(list(team.ids), _survivor_positions(res, ids, team.ids))
         team.t = t1
         if not res.success:
-            return _wrap(
-                res.failure_record,
-                f"reconfiguration at {where} failed: {res.failure}",
-                f"reconfiguration at {where}",
-                t1,
-            )
+            return _reconfiguration_failed(res, where, t1)
         return self.clear_goal(leg)
 
     def transport_leg(self, leg: int) -> Failure | None:
@@ -1320,6 +1310,16 @@ def _wrap(inner: Failure | None, message: str, stage: str, t: float) -> Failure:
 
 def _plain(v: Any) -> bool:
     return v is None or isinstance(v, str | int | float | bool | list | tuple)
+
+
+def _reconfiguration_failed(res: Any, where: str, t1: float) -> Failure:
+    """The mission's failure record for a reconfiguration at ``where`` that failed."""
+    return _wrap(
+        res.failure_record,
+        f"reconfiguration at {where} failed: {res.failure}",
+        f"reconfiguration at {where}",
+        t1,
+    )
 
 
 def _end_time(result: Any, t0: float) -> float:

@@ -693,7 +693,7 @@ class TransitionController:
         nominal = np.concatenate([v_nom, u_rel])
         return Command(nominal, nominal.copy(), {"att": f.att, "u_rel": u_rel})
 
-    def _hull_rows(self) -> tuple[ConvexPolygon | None, float]:
+    def _hull_rows(self) -> tuple[tuple[FloatArray, FloatArray] | None, float]:
         """The support hull (relative to c_o) and c_o's depth in it, cached on the supports."""
         rel = self.src.rel
         key = rel.tobytes()
