@@ -29,6 +29,7 @@ __all__ = [
     "first_leg_run",
     "formation_run",
     "mission_run",
+    "mode_run",
     "reconfiguration_run",
     "scenario_run",
     "transport_run",
@@ -64,6 +65,8 @@ def scenario_run(
     start: Any = None,
     safety: bool | None = None,
     memo_key: str | None = None,
+    dynamics: bool = False,
+    reconfigure: str | None = None,
 ) -> Any:
     """Run scenario ``key`` (of ``kind``; ``None``: any) once per reproduction.
 
@@ -82,6 +85,12 @@ def scenario_run(
         Override of the file's safety switch (``None`` keeps it).
     memo_key
         Memo key; default ``"run:<key>"``.
+    dynamics
+        The motion model: ``False`` (default) the thesis's kinematic model, ``True`` the
+        package's dynamic one (velocity state, friction / ZMP / drive limits).
+    reconfigure
+        A mission's ``[mission] reconfigure`` (``"pause"`` or ``"on_the_move"``) instead
+        of the file's (``None`` keeps it).
 
     Returns
     -------
@@ -100,9 +109,11 @@ def scenario_run(
             q = start(sc)
             if q is not None:
                 s = dataclasses.replace(sc, robots=np.asarray(q, dtype=float), n_robots=None)
-        # The thesis's kinematic model (instant velocity), explicitly: the package's default
-        # is the dynamic one (velocity state, friction / ZMP / drive limits).
-        return scenario.run_scenario(s, safety=safety, dynamics=False)
+        if reconfigure is not None:
+            s = dataclasses.replace(s, reconfigure=reconfigure)
+        # The motion model explicitly (the thesis's kinematic one unless asked): the
+        # package's default is the dynamic one.
+        return scenario.run_scenario(s, safety=safety, dynamics=dynamics)
 
     return ctx.memo(memo_key or f"run:{key}", compute)
 
@@ -193,6 +204,31 @@ def mission_run(ctx: Context, key: str = "fig_5_1", *, safety: bool | None = Non
     """
     memo_key = f"run:{key}" + (":safe" if safety else "")
     return scenario_run(ctx, key, "mission", safety=safety, memo_key=memo_key)
+
+
+def mode_run(ctx: Context, key: str, reconfigure: str) -> Any:
+    """Mission ``key`` with dynamics and the safety layer on, reconfiguring ``reconfigure``.
+
+    ``reconfigure`` is ``"pause"`` (the thesis's pause-reconfigure-resume) or
+    ``"on_the_move"`` (:mod:`mrs_convex.onthemove`; it needs the dynamic model). Memoised
+    as ``"run:<key>:dynamic:safe:<reconfigure>"``.
+
+    Returns
+    -------
+    mrs_convex.scenario.ScenarioRun
+        ``.result`` is the ``MissionResult``.
+    """
+    if reconfigure not in ("pause", "on_the_move"):
+        raise ValueError(f"reconfigure must be 'pause' or 'on_the_move', got {reconfigure!r}")
+    return scenario_run(
+        ctx,
+        key,
+        "mission",
+        safety=True,
+        dynamics=True,
+        reconfigure=reconfigure,
+        memo_key=f"run:{key}:dynamic:safe:{reconfigure}",
+    )
 
 
 def first_leg_run(ctx: Context, key: str, *, dynamics: bool, safety: bool | None = None) -> Any:
