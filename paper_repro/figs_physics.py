@@ -137,7 +137,7 @@ def _not_ran(x: np.ndarray, ran: np.ndarray) -> np.ndarray:
     return y
 
 
-@figure("fig_5_1_physics", scenario="fig_5_1.toml", group="fig_5_1_physics")
+@figure("fig_5_1_physics", scenario="fig_5_1.toml", group="fig_5_1_physics", cost=15.0)
 def fig_5_1_physics(ctx: Context) -> FigureResult:
     """The first leg of Fig. 5.1 in MuJoCo: thesis timing vs dynamics-aware timing."""
     physics = require("mrs_convex.physics", "replay", "require_mujoco")

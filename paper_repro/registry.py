@@ -78,6 +78,7 @@ THESIS_FIGURES: dict[str, str] = {
 EXTRA_FIGURES: dict[str, str] = {
     "fig_5_1_safety": "Fig. 5.1 mission with the QP safety layer on: margins compared",
     "fig_5_1_physics": "Fig. 5.1 leg I -> II in MuJoCo: thesis timing vs dynamics-aware timing",
+    "fig_5_1_onthemove": "Fig. 5.1 mission reconfigured on the move vs paused (dynamics on)",
 }
 
 #: Event kinds that ``events.json`` reports (the narrative ones, FIGURES.md).
@@ -197,7 +198,9 @@ class FigureSpec:
     """One figure slot: its key, caption and builder (``None`` until registered).
 
     ``group`` names the figures that share memoised results (``Context.memo``): with
-    ``--jobs`` > 1 a group is built in one worker process, in thesis order.
+    ``--jobs`` > 1 a group is built in one worker process, in thesis order. ``cost`` is
+    a scheduling hint only (a figure's build time in units of a typical figure's, about
+    1 s): the groups with the largest total cost start first.
     """
 
     key: str
@@ -206,6 +209,7 @@ class FigureSpec:
     module: str | None = None
     scenario: str | None = None
     group: str | None = None
+    cost: float = 1.0
 
     @property
     def group_key(self) -> str:
@@ -218,7 +222,7 @@ _DISCOVERED = False
 
 
 def figure(
-    key: str, *, scenario: str | None = None, group: str | None = None
+    key: str, *, scenario: str | None = None, group: str | None = None, cost: float = 1.0
 ) -> Callable[[Builder], Builder]:
     """Decorator registering ``builder`` for figure ``key`` (a key of the thesis list).
 
@@ -233,6 +237,10 @@ def figure(
         Figures that reuse each other's results through ``Context.memo`` (e.g. Fig. 3.8,
         3.9, 3.10 and 4.2 all start from the Fig. 3.8 run) name the same group, so that
         parallel runs build them in one process and compute the shared result once.
+    cost
+        Scheduling hint for parallel runs: the build time relative to a typical figure
+        (default 1); the groups with the largest total cost start first, so that a long
+        build does not start last. It changes nothing a figure shows.
     """
     titles = {**THESIS_FIGURES, **EXTRA_FIGURES}
     if key not in titles:
@@ -242,7 +250,9 @@ def figure(
         if key in _BUILDERS and _BUILDERS[key].builder is not builder:
             other = _BUILDERS[key].module
             raise ValueError(f"figure {key!r} already has a builder (in {other})")
-        _BUILDERS[key] = FigureSpec(key, titles[key], builder, builder.__module__, scenario, group)
+        _BUILDERS[key] = FigureSpec(
+            key, titles[key], builder, builder.__module__, scenario, group, float(cost)
+        )
         return builder
 
     return register

@@ -200,8 +200,9 @@ def run_figures(
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-        # longest groups first keeps the workers busy
-        groups.sort(key=len, reverse=True)
+        # longest groups first keeps the workers busy (FigureSpec.cost: 1 per figure
+        # unless a builder says it is longer)
+        groups.sort(key=lambda g: sum(s.cost for s in g), reverse=True)
         with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context(method)) as pool:
             futures = {pool.submit(_build_group, g, str(out)): g for g in groups}
             for fut in as_completed(futures):
