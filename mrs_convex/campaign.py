@@ -1883,19 +1883,38 @@ class _SettingStats:
         self.physics_slip = array.array("d")  # max slip of each replayed mission, m
         self.physics_tilt = array.array("d")  # max tilt, deg
         self.physics_wall = array.array("d")
+        # the physics counts of on-the-move missions, by what their faults did
+        self.physics_moves: dict[str, Counter[str]] = {}
+        self.physics_moves_slip: dict[str, float] = {}  # largest max slip of each, m
 
-    def _add_physics(self, e: Mapping[str, Any], wall: Any) -> None:
-        """Count one record's physics entry (see :func:`physics_metrics`)."""
+    def _add_physics(self, e: Mapping[str, Any], wall: Any, move: str | None = None) -> None:
+        """Count one record's physics entry (see :func:`physics_metrics`).
+
+        ``move``: ``"transition"`` / ``"fallback"`` for a mission that reconfigured on the
+        move (:func:`_move_kind`), also counted in :attr:`physics_moves`; ``None`` otherwise.
+        """
         c = self.physics
         c["checked"] += 1
         status = _PHYSICS_STATUS.get(str(e.get("status")), "errors")
         c[status] += 1
         if status == "replayed":
-            c["holds"] += bool(e.get("holds"))
-            c["slips"] += e.get("t_slip") is not None  # max slip > ReplayThresholds.slip
-            c["tilts"] += e.get("t_tilt") is not None  # max tilt > ReplayThresholds.tilt
-            c["falls"] += bool(e.get("fell"))
-            c["lost_support"] += bool(e.get("lost_robots"))
+            verdict = {
+                "holds": bool(e.get("holds")),
+                "slips": e.get("t_slip") is not None,  # max slip > ReplayThresholds.slip
+                "tilts": e.get("t_tilt") is not None,  # max tilt > ReplayThresholds.tilt
+                "falls": bool(e.get("fell")),
+                "lost_support": bool(e.get("lost_robots")),
+            }
+            for key, hit in verdict.items():
+                c[key] += hit
+            if move is not None:
+                m = self.physics_moves.setdefault(move, Counter())
+                m["replayed"] += 1
+                for key, hit in verdict.items():
+                    m[key] += hit
+                if e.get("max_slip") is not None:
+                    old = self.physics_moves_slip.get(move, 0.0)
+                    self.physics_moves_slip[move] = max(old, float(e["max_slip"]))
             if e.get("max_slip") is not None:
                 self.physics_slip.append(float(e["max_slip"]))
             if e.get("max_tilt") is not None:
@@ -1942,7 +1961,7 @@ class _SettingStats:
             self.error_types[(r.get("error") or {}).get("type")] += 1
         entry = r.get("physics")
         if isinstance(entry, Mapping):
-            self._add_physics(entry, r.get("physics_wall"))
+            self._add_physics(entry, r.get("physics_wall"), _move_kind(r))
 
     def result(self) -> dict[str, Any]:
         """The setting's summary (see :func:`summarize`)."""
@@ -2017,11 +2036,46 @@ class _SettingStats:
                 "total": float(pw.sum()),
                 "mean": float(pw.mean()) if pw.size else None,
             },
-        }
+            **(
+                {
+                    "on_the_move": {
+                        kind: {
+                            **{
+                                k: int(m[k])
+                                for k in ("replayed", "holds", "slips", "tilts", "falls",
+                                          "lost_support")
+                            },
+                            "max_slip": self.physics_moves_slip.get(kind),
+                        }
+                        for kind, m in sorted(self.physics_moves.items())
+                    }
+                }
+                if self.physics_moves
+                else {}
+            ),
+        }  # fmt: skip
 
     def _count(self, key: str) -> dict[str, int]:
         missions, steps = self.counted[key]
         return {"missions": int(missions), "steps": int(steps)}
+
+
+def _move_kind(r: Mapping[str, Any]) -> str | None:
+    """What an on-the-move record's faults did: ``"transition"``, ``"fallback"`` or ``None``.
+
+    ``"transition"``: at least one fault ran the on-the-move transition (an event
+    ``transition_start``); ``"fallback"``: every on-the-move attempt fell back to the pause
+    (``pause_fallback`` events only); ``None``: a record of a pause setting, or one whose
+    faults never tried (e.g. fewer than three survivors, or a fault at the last waypoint).
+    """
+    if not _moves(str(r.get("safety", ""))):
+        return None
+    events = r.get("events") or {}
+    if events.get("transition_start"):
+        return "transition"
+    if events.get("pause_fallback"):
+        return "fallback"
+    return None
 
 
 def _accumulate(records: Iterable[Mapping[str, Any]]) -> dict[str, _SettingStats]:
@@ -2051,7 +2105,14 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     whose replay raised (``errors``); of the replayed ones, how many ``holds`` (slip <= 1
     cm, tilt <= 0.5 deg, no fall), ``slips`` (max slip > 1 cm), ``tilts`` (max tilt > 0.5
     deg), ``falls`` and ``lost_support`` (a robot lost contact while it should support);
-    statistics of the max slip (m) and max tilt (deg); and the physics wall time (s).
+    statistics of the max slip (m) and max tilt (deg); and the physics wall time (s). An
+    on-the-move setting (``"on-move"``, ``"off-move"``) adds ``physics["on_the_move"]``:
+    the same verdict counts (``replayed``, ``holds``, ``slips``, ``tilts``, ``falls``,
+    ``lost_support``) and the largest ``max_slip`` (m), for the missions in which a
+    transition ran (``"transition"``: an event ``transition_start``) and for those whose
+    every attempt fell back to the pause (``"fallback"``: ``pause_fallback`` only); a
+    mission whose faults never tried (fewer than three survivors, a fault at the last
+    waypoint) is in neither.
 
     The records are consumed one at a time (any iterable, e.g. :func:`iter_records`).
 
@@ -2164,6 +2225,26 @@ def format_summary(summary: Mapping[str, Any]) -> str:
                 ),
             ),
         ]
+        if any("on_the_move" in settings[n].get("physics", {}) for n in names):
+
+            def moved(kind: str) -> Callable[[Mapping[str, Any]], str]:
+                def get(p: Mapping[str, Any]) -> str:
+                    m = p.get("on_the_move", {}).get(kind)
+                    if m is None:
+                        return "-"
+                    slip = "-" if m["max_slip"] is None else f"{1e3 * m['max_slip']:.1f}"
+                    return (
+                        f"{m['holds']}/{m['replayed']} {m['slips']}/{m['tilts']}/{m['falls']} "
+                        f"{slip}"
+                    )
+
+                return phys(get)
+
+            rows += [
+                ("physics on the move: held/replayed s/t/f max mm", lambda s: ""),
+                ("  missions with a transition", moved("transition")),
+                ("  missions that fell back to the pause", moved("fallback")),
+            ]
     width = max(len(r[0]) for r in rows)
     cols = [f"safety {n}" for n in names]
     colw = max([len(c) for c in cols] + [12])

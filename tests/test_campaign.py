@@ -246,6 +246,63 @@ def test_summary_counts_by_hand():
     assert "1/4" in table  # collisions on: 1 mission, 4 steps
 
 
+def test_physics_of_on_the_move_missions_split_by_what_their_faults_did():
+    """The on-the-move setting's physics counts, split: transition ran / fell back."""
+
+    def rec(i, safety, events, *, holds, slip, fell=False):
+        return {
+            "index": i,
+            "safety": safety,
+            "seed": 0,
+            "n_robots": 5,
+            "expected_failure": False,
+            "status": "success",
+            "success": True,
+            "failure": None,
+            "error": None,
+            "events": events,
+            "physics": {
+                "status": "replayed",
+                "holds": holds,
+                "max_slip": slip,
+                "max_tilt": 0.001,
+                "t_slip": 3.0 if slip > 0.01 else None,
+                "t_tilt": None,
+                "fell": fell,
+                "lost_robots": [],
+            },
+            "physics_wall": 1.0,
+        }
+
+    moved = {"transition_start": 1, "transition_end": 1, "fault": 2}
+    both = {"transition_start": 1, "pause_fallback": 1, "fault": 2}  # a transition ran
+    back = {"pause_fallback": 1, "fault": 1}
+    records = [
+        rec(0, "on-move", moved, holds=True, slip=0.0004),
+        rec(1, "on-move", both, holds=False, slip=0.14),
+        rec(2, "on-move", back, holds=True, slip=0.0003),
+        rec(3, "on-move", {"fault": 1}, holds=True, slip=0.0001),  # never tried (< 3 left)
+        rec(0, "on", back, holds=False, slip=0.5, fell=True),  # a pause setting: not split
+    ]
+    s = cp.summarize(records)["settings"]
+    ph = s["on-move"]["physics"]
+    assert (ph["replayed"], ph["holds"], ph["slips"]) == (4, 3, 1)
+    split = ph["on_the_move"]
+    assert split["transition"] == {
+        "replayed": 2, "holds": 1, "slips": 1, "tilts": 0, "falls": 0, "lost_support": 0,
+        "max_slip": pytest.approx(0.14),
+    }  # fmt: skip
+    assert split["fallback"]["replayed"] == 1 and split["fallback"]["holds"] == 1
+    assert split["fallback"]["max_slip"] == pytest.approx(0.0003)
+    assert "on_the_move" not in s["on"]["physics"]
+    table = cp.format_summary(cp.summarize(records))
+    row = next(line for line in table.splitlines() if "with a transition" in line)
+    assert row.split()[-3:] == ["1/2", "1/0/0", "140.0"]
+    assert row.split()[-4] == "-"  # the pause setting's column
+    # a campaign without on-the-move records has no such rows
+    assert "on the move" not in cp.format_summary(cp.summarize(records[-1:]))
+
+
 def test_failure_classes_drop_numbers_and_lists():
     a = "transport II -> III failed: trapped: local minimum after 10 temporary targets"
     b = "transport II -> III failed: trapped: local minimum after 3 temporary targets"
