@@ -26,7 +26,7 @@ from mrs_convex.util import jsonable
 from .context import Context
 from .registry import REPORTED_EVENT_KINDS, FigureResult, FigureSpec, NotBuilt, all_specs
 
-__all__ = ["RunSummary", "event_dict", "run_figures", "write_atomic"]
+__all__ = ["RunSummary", "event_dict", "run_figures", "schedule", "write_atomic"]
 
 log = logging.getLogger(__name__)
 
@@ -145,6 +145,16 @@ def _build_group(specs: list[FigureSpec], out_dir: str) -> list[tuple[str, dict[
     return [(spec.key, _build_one(spec, ctx)) for spec in specs]
 
 
+def schedule(groups: list[list[FigureSpec]]) -> list[list[FigureSpec]]:
+    """The groups in the order a parallel run starts them: largest total cost first.
+
+    Longest first keeps the workers busy (a long build started last would run alone);
+    :attr:`FigureSpec.cost` is 1 per figure unless a builder says it is longer. Ties
+    keep their order (the sort is stable).
+    """
+    return sorted(groups, key=lambda g: sum(s.cost for s in g), reverse=True)
+
+
 def _groups(specs: list[FigureSpec]) -> list[list[FigureSpec]]:
     groups: dict[str, list[FigureSpec]] = {}
     for spec in specs:
@@ -200,9 +210,7 @@ def run_figures(
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-        # longest groups first keeps the workers busy (FigureSpec.cost: 1 per figure
-        # unless a builder says it is longer)
-        groups.sort(key=lambda g: sum(s.cost for s in g), reverse=True)
+        groups = schedule(groups)
         with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context(method)) as pool:
             futures = {pool.submit(_build_group, g, str(out)): g for g in groups}
             for fut in as_completed(futures):
