@@ -352,11 +352,17 @@ def fig_5_1_onthemove(ctx: Context) -> FigureResult:
         )
     _speed_panel(ax_sl, lit, note, legend="upper right")
     _time_panel(ax_t, runs)
+    six_l = {k for f in lit["pause"].scenario.faults for k in f.robots}
+    six_v = {k for f in var["pause"].scenario.faults for k in f.robots}
+    swap = ", ".join(
+        f"robot {a} instead of {b}"
+        for a, b in zip(sorted(six_v - six_l), sorted(six_l - six_v), strict=False)
+    )
     fig.suptitle(
         "Fig. 5.1 mission: reconfiguration on the move vs the thesis's pause (dynamics and QP "
         f"safety layer on). Top, bottom left: the variant {VARIANT}.toml (the same object, "
-        "robots, obstacles and waypoints;\nsix robots fail at once mid-leg, robot 3 instead "
-        "of 7). Bottom right: Fig. 5.1 as the thesis has it (six faults at II)"
+        f"robots, obstacles and waypoints;\n{v_faults}: {swap}). "
+        "Bottom right: Fig. 5.1 as the thesis has it (six faults at II)"
         + (
             ": on the move falls back to the pause there (the survivors alone cannot balance "
             "the object)"
@@ -368,7 +374,6 @@ def fig_5_1_onthemove(ctx: Context) -> FigureResult:
 
     checks = Checks()
     sc_l, sc_v = lit["pause"].scenario, var["pause"].scenario
-    six_l = {k for f in sc_l.faults for k in f.robots}
     six_v = [set(f.robots) for f in sc_v.faults]
     checks.add(
         "variant_is_fig_5_1_with_six_faults_at_once_mid_leg",
