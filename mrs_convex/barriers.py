@@ -262,7 +262,7 @@ class ObstacleClearance(Barrier):
             self.diff = points[0] - obstacles
         else:
             self.diff = (points[:, None, :] - obstacles[None, :, :]).reshape(-1, 2)
-        self.dist = np.sqrt(np.einsum("ij,ij->i", self.diff, self.diff))
+        self.dist = np.sqrt(np.vecdot(self.diff, self.diff))
         self._h = self.dist - rho
         self.common = common
         self.single = single
@@ -308,7 +308,7 @@ class PairClearance(Barrier):
     def __init__(self, points: FloatArray, rho: float, pairs: tuple[IntArray, IntArray]) -> None:
         self.ii, self.jj = pairs
         self.diff = points[self.ii] - points[self.jj]
-        self.dist = np.sqrt(np.einsum("ij,ij->i", self.diff, self.diff))
+        self.dist = np.sqrt(np.vecdot(self.diff, self.diff))
         self._h = self.dist - rho
 
     @property
@@ -572,7 +572,7 @@ class Braking:
     v_cap: float
 
     def __post_init__(self) -> None:
-        speed = np.sqrt(np.einsum("ij,ij->i", self.v_prev, self.v_prev))
+        speed = np.sqrt(np.vecdot(self.v_prev, self.v_prev))
         #: per robot: |v_i|, m/s
         self.speed = speed
         s = min(float(speed.max()) + self.r, self.v_cap)

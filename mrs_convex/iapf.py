@@ -323,11 +323,58 @@ def robot_forces(
     q = as_point_fast(q, "robot position")
     goal = as_point_fast(goal, "target")
     obs = as_points_fast(obstacles, "obstacles")
-    att = attractive_force(q, goal, params.k_att)
-    o1, o2 = obstacle_repulsion(q, goal, obs, params)
-    e1, e2 = edge_repulsion(q, goal, polygon, params, centroid)
-    total = att + o1.sum(axis=0) + o2.sum(axis=0) + e1 + e2
+    c_o = polygon.centroid if centroid is None else np.asarray(centroid, dtype=float)
+    att, o1, o2, _, _, e1, e2, total = _robot_forces(q, goal, polygon, obs, params, c_o)
     return RobotForces(att, o1, o2, e1, e2, total, cap_speed(total, params.v_max))
+
+
+def _robot_forces(
+    q: FloatArray,
+    goal: FloatArray,
+    polygon: ConvexPolygon,
+    obs: FloatArray,
+    params: IAPFParams,
+    c_o: FloatArray,
+) -> tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray
+]:
+    """Unchecked core of :func:`robot_forces` (finite float64 (2,) ``q``, ``goal``, ``c_o``
+    and (m, 2) ``obs``), the repositioning step's hot path.
+
+    Returns ``att, rep_o1, rep_o2, sum rep_o1, sum rep_o2, rep_e1, rep_e2, total``
+    (Eq. 3.6, 3.9, 3.10, 3.11). Eq. 3.9 is :func:`_repulsion_rho` for one robot written
+    with (m,) arrays and plain floats for the robot's own terms: the same floating-point
+    operations in the same order (``tests/test_iapf.py`` checks it bit for bit), fewer
+    numpy calls.
+    """
+    to_goal = goal - q
+    att = params.k_att * to_goal  # = attractive_force(q, goal, k_att), Eq. 3.6
+    m = obs.shape[0]
+    if m:
+        delta = q - obs
+        sq = delta * delta
+        rho = np.maximum(np.sqrt(sq[:, 0] + sq[:, 1]), _MIN_DIST)
+    if m == 0 or float(rho.min()) > params.rho_o:  # no obstacle in range: Eq. 3.9 is zero
+        o1 = np.zeros((m, 2))
+        o2 = np.zeros((m, 2))
+    else:
+        pw = params.n
+        rho_att = math.sqrt(to_goal.dot(to_goal))  # = np.sqrt(np.vecdot(...)) of one row
+        rho_att_n = rho_att**pw
+        if rho_att > _MIN_DIST:
+            u_goal = to_goal / rho_att
+            rho_att_n1 = rho_att ** (pw - 1.0)
+        else:  # at its target: no direction, Eq. 3.9's second term vanishes
+            u_goal = np.zeros(2)
+            rho_att_n1 = 0.0
+        gap = np.where(rho <= params.rho_o, 1.0 / rho - 1.0 / params.rho_o, 0.0)
+        o1 = (params.k_rep_o * gap * rho_att_n / rho**2)[:, None] * delta / rho[:, None]
+        o2 = (0.5 * params.n * params.k_rep_o * gap**2 * rho_att_n1)[:, None] * u_goal
+    e1, e2 = edge_repulsion(q, goal, polygon, params, c_o)
+    s1 = o1.sum(axis=0)
+    s2 = o2.sum(axis=0)
+    total = att + s1 + s2 + e1 + e2
+    return att, o1, o2, s1, s2, e1, e2, total
 
 
 @dataclass(frozen=True)
@@ -515,20 +562,33 @@ class StallDetector:
         self._dist = motion.stall_dist
         self._hist: deque[float] = deque()
         self._best_before = math.inf
+        # (sample number, distance) with increasing distances: the window's minimum is
+        # the first entry (a sliding-window minimum, O(1) a step instead of O(window))
+        self._mins: deque[tuple[int, float]] = deque()
+        self._k = 0
 
     def reset(self) -> None:
         """Forget the history (call when the goal changes)."""
         self._hist.clear()
+        self._mins.clear()
         self._best_before = math.inf
 
     def update(self, q: ArrayLike, goal: ArrayLike) -> bool:
         """Record position ``q`` heading to ``goal``; True if the robot stalled."""
-        d = float(np.linalg.norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float)))
-        self._hist.append(d)
-        if len(self._hist) <= self._window:
+        d = _norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float))
+        k = self._k
+        self._k = k + 1
+        hist, mins = self._hist, self._mins
+        hist.append(d)
+        while mins and mins[-1][1] >= d:
+            mins.pop()
+        mins.append((k, d))
+        if len(hist) <= self._window:
             return False
-        self._best_before = min(self._best_before, self._hist.popleft())
-        return bool(min(self._hist) > self._best_before - self._dist)
+        self._best_before = min(self._best_before, hist.popleft())
+        while mins[0][0] <= k - self._window:  # samples that left the window
+            mins.popleft()
+        return bool(mins[0][1] > self._best_before - self._dist)  # min over the window
 
 
 def involved_obstacles(q: ArrayLike, obstacles: ArrayLike, rho_o: float) -> NDArray[np.intp]:

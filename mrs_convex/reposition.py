@@ -67,7 +67,14 @@ from .balance import RepositionQueue, reposition_feasible
 from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError, SolverError
 from .geometry import ConvexPolygon, Obstacle, as_points, hull_margin
-from .iapf import choose_temporary_target, involved_obstacles, robot_forces
+from .iapf import (
+    _robot_forces,
+    as_point_fast,
+    as_points_fast,
+    cap_speed,
+    choose_temporary_target,
+    involved_obstacles,
+)
 from .params import DynamicsParams, FormationParams, IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy, planned_leg
 from .sim.loop import Command, MoverState, State, simulate
@@ -564,23 +571,34 @@ class MoverController:
         self.target = np.array(target, dtype=float)
         self.polygon = polygon
         self.c_o = polygon.centroid
-        self.obs = obstacles
+        self.obs = as_points_fast(obstacles, "obstacles")
         self.labels = list(labels)
         self.supports = supports
         self.iapf = iapf
         self.motion = motion
+        self._setup: tuple[Any, Any] | None = None  # (filter, its MoverSetup)
 
     def point(self, state: State) -> FloatArray:
         return state.positions[self.row]
 
     def command(self, state: State, goal: FloatArray) -> Command:
-        q = state.positions[self.row]
-        f = robot_forces(q, goal, self.polygon, self.obs, self.iapf, self.c_o)
-        return Command(f.command, f.total, {"att": f.att, "rep_o": f.rep_o, "rep_e": f.rep_e})
+        # = robot_forces(q, goal, polygon, obs, iapf, c_o) without re-validating the
+        # obstacles (checked once, here at construction) or building RobotForces
+        q = as_point_fast(state.positions[self.row], "robot position")
+        goal = as_point_fast(goal, "target")
+        att, _, _, s1, s2, e1, e2, total = _robot_forces(
+            q, goal, self.polygon, self.obs, self.iapf, self.c_o
+        )
+        forces = {"att": att, "rep_o": s1 + s2, "rep_e": e1 + e2}
+        return Command(cap_speed(total, self.iapf.v_max), total, forces)
 
     def filter(self, safety: Any, state: State, nominal: FloatArray, **dynamic: Any) -> Any:
+        # = safety.filter_mover(q, nominal, polygon, obs, supports): the fixed part (the
+        # clearance set, the balance half-planes) is prepared once per move and filter
+        if self._setup is None or self._setup[0] is not safety:
+            self._setup = (safety, safety.mover_setup(self.polygon, self.obs, self.supports))
         q = state.positions[self.row]
-        return safety.filter_mover(q, nominal, self.polygon, self.obs, self.supports, **dynamic)
+        return safety.filter_mover_setup(self._setup[1], q, nominal, **dynamic)
 
     def reached_event(self, t: float, state: State, error: float, escapes: int) -> Event:
         q = state.positions[self.row]

@@ -125,6 +125,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import qp
 from .barriers import (
+    MIN_DIST,
     AccelerationPolygon,
     BalanceCone,
     Barrier,
@@ -142,7 +143,7 @@ from .geometry import ConvexPolygon, balance_halfplanes, convex_hull
 from .iapf import as_point_fast, as_points_fast
 from .params import DynamicsParams, IAPFParams, SafetyParams
 
-__all__ = ["SafetyFilter", "SafetyResult", "available_backends"]
+__all__ = ["MoverSetup", "SafetyFilter", "SafetyResult", "available_backends"]
 
 logger = logging.getLogger(__name__)
 
@@ -277,6 +278,27 @@ class _Dynamics:
     n_limit: int  # the first n_limit rows are acceleration limits (friction, drive, ZMP)
     zmp: ZmpLimit | None = None
     lazy: NDArray[np.bool_] | None = None  # polygon facets left out of the first solve
+
+
+@dataclass(frozen=True)
+class MoverSetup:
+    """The fixed part of one robot's filter (:meth:`SafetyFilter.mover_setup`).
+
+    Attributes
+    ----------
+    polygon
+        The object.
+    clear
+        (m, 2) everything the mover keeps the clearance from (obstacles, then supports
+        not among them), m.
+    balance
+        The balance half-planes (normals, offsets with margin, tightening), or ``None``
+        (no supports, or supports that hold c_o alone).
+    """
+
+    polygon: ConvexPolygon
+    clear: FloatArray
+    balance: tuple[FloatArray, FloatArray, FloatArray] | None
 
 
 class SafetyFilter:
@@ -416,32 +438,78 @@ class SafetyFilter:
         t0 = time.perf_counter()
         qv = _point(q, "q")
         un = _point(u_nom, "u_nom")
+        setup = self.mover_setup(polygon, obstacles, supports)
+        return self._filter_mover(setup, qv, un, t0, v_prev, dynamics)
+
+    def mover_setup(
+        self, polygon: ConvexPolygon, obstacles: ArrayLike, supports: ArrayLike | None = None
+    ) -> MoverSetup:
+        """What :meth:`filter_mover` derives from the arguments that stay fixed while one
+        robot moves: the validated object, the clearance set (obstacles and supports,
+        duplicates removed) and the balance half-planes of the supports.
+
+        A controller that filters every step of one move calls this once and then
+        :meth:`filter_mover_setup` (``MoverController`` does); the rows and the answer
+        are those of :meth:`filter_mover` with the same arguments.
+
+        Raises
+        ------
+        InvalidInputError
+            A bad polygon, obstacle or support array.
+        """
         poly = self._check_polygon(polygon)
         obs = _points(obstacles, "obstacles")
         sup = None if supports is None else _points(supports, "supports", allow_empty=False)
         clear = self._clearance_set(obs, sup)
+        bal = self._balance(poly.centroid, sup, poly.diameter) if sup is not None else None
+        return MoverSetup(poly, clear, bal)
+
+    def filter_mover_setup(
+        self,
+        setup: MoverSetup,
+        q: ArrayLike,
+        u_nom: ArrayLike,
+        *,
+        v_prev: ArrayLike | None = None,
+        dynamics: DynamicsParams | None = None,
+    ) -> SafetyResult:
+        """:meth:`filter_mover` with the fixed arguments prepared by :meth:`mover_setup`
+        (of this filter: the clearance and the balance margin are the filter's)."""
+        t0 = time.perf_counter()
+        return self._filter_mover(
+            setup, _point(q, "q"), _point(u_nom, "u_nom"), t0, v_prev, dynamics
+        )
+
+    def _filter_mover(
+        self,
+        setup: MoverSetup,
+        qv: FloatArray,
+        un: FloatArray,
+        t0: float,
+        v_prev: ArrayLike | None,
+        dynamics: DynamicsParams | None,
+    ) -> SafetyResult:
+        poly, clear, bal = setup.polygon, setup.clear, setup.balance
+        dyn = self._dynamics(dynamics)
+        if dyn is None:  # the kinematic rows, one pass (the repositioning step's hot path)
+            rows, margins = self._mover_rows(qv, poly, clear, bal)
+            return self._run(un, rows, margins, t0, shape=(2,))
         keep_in = KeepIn(qv[None, :], poly, self.safety.boundary_margin, single=True)
         clearance = ObstacleClearance(qv[None, :], clear, self.rho, single=True)
         families: list[Any] = [keep_in, clearance]
-        bal = self._balance(poly.centroid, sup, poly.diameter) if sup is not None else None
         bal_margin = math.inf
         if bal is not None:
             cone = BalanceCone(qv, *bal)
             bal_margin = cone.margin
             families.append(cone)
         margins = (clearance.clearance, keep_in.boundary, bal_margin)
-        dyn = self._dynamics(dynamics)
-        if dyn is not None:
-            v = self._velocities(v_prev, (2,), "v_prev")
-            drive = AccelerationPolygon(
-                v[None, :], dyn.drive_accel, dyn.polygon_sides, self.dt, "drive"
-            )
-            limits: list[Any] = [drive]
-            return self._run_dynamic(
-                un, v, limits, families, drive.limit, drive.inradius, None, margins, t0, (2,)
-            )
-        rows = stack_rows([f.qp_rows(2, self.rate, self._h_max) for f in families], 2)
-        return self._run(un, rows, margins, t0, shape=(2,))
+        v = self._velocities(v_prev, (2,), "v_prev")
+        drive = AccelerationPolygon(
+            v[None, :], dyn.drive_accel, dyn.polygon_sides, self.dt, "drive"
+        )
+        return self._run_dynamic(
+            un, v, [drive], families, drive.limit, drive.inradius, None, margins, t0, (2,)
+        )
 
     def filter_transport(
         self,
@@ -671,6 +739,66 @@ class SafetyFilter:
         info = _Dynamics(v.ravel(), a_brake, sum(r.count for r in lim_rows), zmp, lazy)
         return self._run(u_nom, rows, margins, t0, shape=shape, dyn=info)
 
+    def _mover_rows(
+        self,
+        q: FloatArray,
+        polygon: ConvexPolygon,
+        clear: FloatArray,
+        bal: tuple[FloatArray, FloatArray, FloatArray] | None,
+    ) -> tuple[Rows, tuple[float, float, float]]:
+        """The kinematic rows of :meth:`filter_mover` and its margins, in one pass.
+
+        The rows, in this order, are those of ``stack_rows`` over ``KeepIn(q, polygon,
+        boundary_margin, single=True)``, ``ObstacleClearance(q, clear, rho, single=True)``
+        and ``BalanceCone(q, *bal)`` (:mod:`mrs_convex.barriers`), with the same
+        floating-point operations; the barrier values are screened against the box
+        (``h >= h_max``: implied) as plain floats, and the rows are built only when some
+        barrier is near (``tests/test_safety.py`` checks the equality; the dynamic rows
+        still build the families, which :class:`~mrs_convex.barriers.BrakingBarrier`
+        wraps).
+        """
+        normals = polygon.inward_normals
+        edge = q[None, :] @ normals.T - polygon.offsets  # = KeepIn.edge, (1, k)
+        diff = q - clear  # = ObstacleClearance.diff
+        dist = np.sqrt(np.vecdot(diff, diff))
+        margin, rho, h_max = self.safety.boundary_margin, self.rho, self._h_max
+        el, dl = edge.ravel().tolist(), dist.tolist()
+        k, m = len(el), len(dl)
+        # h of KeepIn, ObstacleClearance, BalanceCone, in stacking order
+        h = [e - margin for e in el] + [d - rho for d in dl]
+        bal_margin = math.inf
+        if bal is not None:
+            hb = (bal[0] @ q - bal[1]).tolist()  # = BalanceCone._h
+            tb = bal[2].tolist()
+            bal_margin = min(a + b for a, b in zip(hb, tb, strict=True))
+            h += hb
+        margins = (min(dl) if m else math.inf, min(el), bal_margin)
+        keep = [i for i, v in enumerate(h) if v < h_max]
+        if not keep:
+            return Rows(np.zeros((0, 2)), np.zeros(0), np.zeros(0)), margins
+        blocks = [normals, diff / np.maximum(dist, MIN_DIST)[:, None]]  # = compute_jacobian
+        if bal is not None:
+            blocks.append(bal[0])
+        idx = np.array(keep, dtype=np.intp)
+        hk = np.array(h)[idx]
+        tight = None
+        if bal is not None and keep[-1] >= k + m:  # balance rows come last
+            sel = idx[idx >= k + m] - (k + m)
+            t = np.zeros(idx.size)
+            t[idx.size - sel.size :] = self.rate * bal[2][sel]  # = BalanceCone.slack
+            tight = t if t.any() else None
+
+        def label(i: int) -> str:
+            r = keep[i]
+            if r < k:
+                return f"edge {r}"
+            if r < k + m:
+                return f"clearance of point {clear[r - k].tolist()}"
+            return f"balance half-plane {r - k - m}"
+
+        A = np.concatenate(blocks)[idx]
+        return Rows(A, -self.rate * hk, hk, label, tight), margins
+
     @staticmethod
     def _check_polygon(polygon: Any) -> ConvexPolygon:
         if not isinstance(polygon, ConvexPolygon):
@@ -898,7 +1026,7 @@ class SafetyFilter:
                 out["zmp"] = dyn.zmp.zmp_margin(np.array([ax, ay]))
             return out
         a = (u - dyn.v).reshape(-1, 2) / self.dt
-        return {"accel": float(np.sqrt(np.einsum("ij,ij->i", a, a)).max())}
+        return {"accel": float(np.sqrt(np.vecdot(a, a)).max())}
 
     def _brake(
         self,
@@ -922,7 +1050,7 @@ class SafetyFilter:
         meet (and any barrier already negative).
         """
         v = dyn.v.reshape(-1, 2)
-        speed = np.sqrt(np.einsum("ij,ij->i", v, v))
+        speed = np.sqrt(np.vecdot(v, v))
         keep = np.clip(1.0 - dyn.a_brake * self.dt / np.maximum(speed, 1e-300), 0.0, 1.0)
         cmd = (v * keep[:, None]).ravel()
         gap = rows.b - rows.A @ cmd

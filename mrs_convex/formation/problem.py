@@ -55,7 +55,7 @@ def _order(q: FloatArray, c: FloatArray) -> NDArray[np.intp]:
     """Unchecked core of :func:`formation_order`."""
     rel = q - c
     ang = np.arctan2(rel[:, 1], rel[:, 0])
-    r2 = np.einsum("ij,ij->i", rel, rel)
+    r2 = np.vecdot(rel, rel)
     # np.lexsort: the last key is the primary one.
     return np.lexsort((q[:, 1], q[:, 0], r2, ang))
 
@@ -140,13 +140,13 @@ def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, 
     rel = q - c
     # _order(q, c), reusing rel: the angular order, ties by distance (formation_order)
     ang = np.arctan2(rel[:, 1], rel[:, 0])
-    r2 = np.einsum("ij,ij->i", rel, rel)
+    r2 = np.vecdot(rel, rel)
     order = np.lexsort((q[:, 1], q[:, 0], r2, ang))
     nxt = order[_next_index(n)]  # = np.roll(order, -1)
     a = q[order]
     b = q[nxt]
     u = b - a
-    length = np.maximum(np.sqrt(np.einsum("ij,ij->i", u, u)), 1e-12)
+    length = np.maximum(np.sqrt(np.vecdot(u, u)), 1e-12)
     ax, ay = a[:, 0], a[:, 1]
     s = u[:, 0] * (c[1] - ay) - u[:, 1] * (c[0] - ax)  # Eq. 2.2 cross product
     dce = np.abs(s) / length  # Eq. 2.3

@@ -218,7 +218,7 @@ def linearize(problem: FormationProblem, q: FloatArray, radius: float | None) ->
     d_r = problem.params.d_r
     ia, ib = _pair_index(n)
     diff = q[ia] - q[ib]
-    dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    dist = np.sqrt(np.vecdot(diff, diff))
     if radius is None:
         ia_k, ib_k, pu = ia, ib, _unit(diff, dist, lambda: np.arange(ia.shape[0]))
         ph = dist - d_r
@@ -234,7 +234,7 @@ def linearize(problem: FormationProblem, q: FloatArray, radius: float | None) ->
     if m:
         fa, fj = _faulty_index(n, m)
         fdiff = q[fa] - problem.faulty[fj]
-        fdist = np.sqrt(np.einsum("ij,ij->i", fdiff, fdiff))
+        fdist = np.sqrt(np.vecdot(fdiff, fdiff))
         fh = fdist - d_r
         if radius is None:
             fu = _unit(fdiff, fdist, lambda: np.arange(fa.shape[0]))
@@ -641,10 +641,10 @@ def _step_violation(
     worst = max(worst, -float(slack.min()))
     if lin.pair_a.shape[0]:
         dv = q[lin.pair_a] - q[lin.pair_b]
-        worst = max(worst, d_r - float(np.sqrt(np.min(np.einsum("ij,ij->i", dv, dv)))))
+        worst = max(worst, d_r - float(np.sqrt(np.min(np.vecdot(dv, dv)))))
     if problem.faulty.shape[0]:
         df = q[:, None, :] - problem.faulty[None, :, :]
-        worst = max(worst, d_r - float(np.sqrt(np.min(np.einsum("ijk,ijk->ij", df, df)))))
+        worst = max(worst, d_r - float(np.sqrt(np.min(np.vecdot(df, df)))))
     return max(worst, 0.0)
 
 

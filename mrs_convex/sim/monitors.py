@@ -130,17 +130,21 @@ class Clearance(Monitor):
         self.robot_ids = list(robot_ids)
         #: every row, in order (transport): positions[rows] is positions itself
         self._all = bool(np.array_equal(self.rows, np.arange(self.rows.size)))
+        self._one = int(self.rows[0]) if self.rows.size == 1 else None
 
     def _dist(self, positions: FloatArray) -> FloatArray:
         full = self._all and positions.shape[0] == self.rows.size
         q = positions if full else positions[self.rows]
         diff = q[:, None, :] - self.obstacles[None, :, :]
         # = np.linalg.norm(diff, axis=-1), the same operations without its overhead
-        return np.sqrt(np.add.reduce(diff * diff, axis=-1))
+        return np.sqrt(np.vecdot(diff, diff))
 
     def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
         if self.obstacles.shape[0] == 0:
             return math.inf
+        if self._one is not None:  # one mover: the (m,) distances of _dist, fewer calls
+            diff = positions[self._one] - self.obstacles
+            return float(np.sqrt(np.vecdot(diff, diff)).min())
         return float(self._dist(positions).min())
 
     def nearest(self, positions: FloatArray) -> tuple[int, int, float]:
@@ -205,7 +209,7 @@ class Boundary(Monitor):
             q = positions[self.rows[0]]
             if shift[0] != 0.0 or shift[1] != 0.0:
                 q = q - shift
-            return float(np.min(q[None, :] @ self._nt - self._off))
+            return float((q[None, :] @ self._nt - self._off).min())
         return float(np.min(self._distances(positions, centroid)))
 
     def explain(
