@@ -135,7 +135,13 @@ def objective_gradient(
 
 
 def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, FloatArray]:
-    """Unchecked core of :func:`objective_gradient` (hot loop of the solvers)."""
+    """Unchecked core of :func:`objective_gradient` (hot loop of the solvers).
+
+    Written with few numpy calls (n is small: their overhead is the cost), the same
+    floating-point operations as term by term: ``c - a`` serves the cross product of
+    Eq. 2.2 and ds/db, and the swapped-and-negated columns give ds/da, ds/db
+    (``-(x - y) == y - x`` exactly in IEEE arithmetic).
+    """
     n = q.shape[0]
     rel = q - c
     # _order(q, c), reusing rel: the angular order, ties by distance (formation_order)
@@ -147,17 +153,13 @@ def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, 
     b = q[nxt]
     u = b - a
     length = np.maximum(np.sqrt(np.vecdot(u, u)), 1e-12)
-    ax, ay = a[:, 0], a[:, 1]
-    s = u[:, 0] * (c[1] - ay) - u[:, 1] * (c[0] - ax)  # Eq. 2.2 cross product
+    ca = c - a  # (c_x - a_x, c_y - a_y)
+    s = u[:, 0] * ca[:, 1] - u[:, 1] * ca[:, 0]  # Eq. 2.2 cross product
     dce = np.abs(s) / length  # Eq. 2.3
     inv = 1.0 / length
     # ds/da = (b_y - c_y, c_x - b_x), ds/db = (c_y - a_y, a_x - c_x)
-    ds_da = np.empty((n, 2))
-    ds_da[:, 0] = b[:, 1] - c[1]
-    ds_da[:, 1] = c[0] - b[:, 0]
-    ds_db = np.empty((n, 2))
-    ds_db[:, 0] = c[1] - ay
-    ds_db[:, 1] = ax - c[0]
+    ds_da = (b - c)[:, ::-1] * _SWAP_SIGN
+    ds_db = ca[:, ::-1] * _SWAP_SIGN
     dl = (dce * inv * inv)[:, None] * u
     coef = (np.where(s < 0, -1.0, 1.0) * inv)[:, None]
     grad = np.zeros((n, 2))
@@ -166,6 +168,11 @@ def _value_and_gradient(q: FloatArray, c: FloatArray, w: float) -> tuple[float, 
     grad += 2.0 * w * rel  # d/dq of w * d_cq^2, Eq. 2.6
     value = float(dce.sum() + w * np.einsum("ij,ij->", rel, rel))
     return value, grad
+
+
+#: (1, -1): ``v[:, ::-1] * _SWAP_SIGN`` is ``(v_y, -v_x)``.
+_SWAP_SIGN = np.array([1.0, -1.0])
+_SWAP_SIGN.setflags(write=False)
 
 
 @functools.lru_cache(maxsize=256)
