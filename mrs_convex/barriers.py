@@ -44,7 +44,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from .geometry import ConvexPolygon
+from .geometry import ConvexPolygon, pair_distances
 
 __all__ = [
     "AccelerationPolygon",
@@ -258,11 +258,11 @@ class ObstacleClearance(Barrier):
         self.points = points
         self.obstacles = obstacles
         self.m = obstacles.shape[0]
-        if points.shape[0] == 1:
-            self.diff = points[0] - obstacles
-        else:
-            self.diff = (points[:, None, :] - obstacles[None, :, :]).reshape(-1, 2)
-        self.dist = np.sqrt(np.vecdot(self.diff, self.diff))
+        # points[0] - obstacles (one robot) or every robot-obstacle difference, and the
+        # centre distances (read-only, shared with the step's monitor and forces)
+        diff, dist = pair_distances(points[0] if points.shape[0] == 1 else points, obstacles)
+        self.diff = diff.reshape(-1, 2)
+        self.dist = dist.reshape(-1)
         self._h = self.dist - rho
         self.common = common
         self.single = single

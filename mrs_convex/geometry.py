@@ -86,6 +86,40 @@ def as_points(value: ArrayLike, name: str = "points", *, allow_empty: bool = Tru
     return arr
 
 
+#: The last :func:`pair_distances` evaluation: (points bytes, shape, obstacles bytes,
+#: diff, dist). One entry, replaced as a whole (safe to read from several threads).
+_PAIRS: tuple[bytes, tuple[int, ...], bytes, FloatArray, FloatArray] | None = None
+
+
+def pair_distances(points: FloatArray, obstacles: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Differences and centre distances of points to obstacles (hot loops; unchecked).
+
+    For (n, 2) ``points``: ``diff = points[:, None, :] - obstacles[None, :, :]`` (n, m, 2)
+    and ``dist = sqrt(diff . diff)`` (n, m); for one (2,) point: ``diff = point -
+    obstacles`` (m, 2) and ``dist`` (m,). ``np.vecdot`` sums the two squares as
+    ``np.linalg.norm`` and ``einsum`` do (the same values).
+
+    One step of the simulation asks for the same pairs up to three times (the clearance
+    monitor, the IAPF repulsion, the safety filter's clearance rows): the last answer is
+    kept, keyed by the *values* of both arrays (a changed or new array with other values
+    is evaluated afresh), and returned read-only.
+    """
+    global _PAIRS
+    pk, ok = points.tobytes(), obstacles.tobytes()
+    hit = _PAIRS
+    if hit is not None and hit[0] == pk and hit[2] == ok and hit[1] == points.shape:
+        return hit[3], hit[4]
+    if points.ndim == 1:
+        diff = points - obstacles
+    else:
+        diff = points[:, None, :] - obstacles[None, :, :]
+    dist = np.sqrt(np.vecdot(diff, diff))
+    diff.setflags(write=False)
+    dist.setflags(write=False)
+    _PAIRS = (pk, points.shape, ok, diff, dist)
+    return diff, dist
+
+
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """z-component of the cross product of 2-D vectors (broadcasting)."""
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]

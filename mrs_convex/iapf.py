@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
-from .geometry import ConvexPolygon, as_point, as_points
+from .geometry import ConvexPolygon, as_point, as_points, pair_distances
 from .params import IAPFParams, MotionParams
 
 __all__ = [
@@ -169,10 +169,10 @@ def _repulsion_rho(
     if m == 0 or n == 0:
         z = np.zeros((n, m, 2))
         return z, z.copy(), math.inf
-    delta = Q[:, None, :] - obs[None, :, :]
-    sq = delta * delta
-    # = np.linalg.norm(delta, axis=-1): the same two-term sum, without its overhead
-    rho = np.maximum(np.sqrt(sq[..., 0] + sq[..., 1]), _MIN_DIST)
+    # delta = Q[:, None, :] - obs[None, :, :] and np.linalg.norm(delta, axis=-1): the same
+    # two-term sums, shared with the step's clearance monitor and filter rows
+    delta, dist = pair_distances(Q, obs)
+    rho = np.maximum(dist, _MIN_DIST)
     rho_min = float(rho.min())
     if rho_min > params.rho_o:  # = not (rho <= rho_o).any(): every pair out of range
         z = np.zeros((n, m, 2))
@@ -351,9 +351,8 @@ def _robot_forces(
     att = params.k_att * to_goal  # = attractive_force(q, goal, k_att), Eq. 3.6
     m = obs.shape[0]
     if m:
-        delta = q - obs
-        sq = delta * delta
-        rho = np.maximum(np.sqrt(sq[:, 0] + sq[:, 1]), _MIN_DIST)
+        delta, dist = pair_distances(q, obs)  # q - obs and its row norms
+        rho = np.maximum(dist, _MIN_DIST)
     if m == 0 or float(rho.min()) > params.rho_o:  # no obstacle in range: Eq. 3.9 is zero
         o1 = np.zeros((m, 2))
         o2 = np.zeros((m, 2))

@@ -139,7 +139,7 @@ from .barriers import (
     stack_rows,
 )
 from .exceptions import InvalidInputError
-from .geometry import ConvexPolygon, balance_halfplanes, convex_hull
+from .geometry import ConvexPolygon, balance_halfplanes, convex_hull, pair_distances
 from .iapf import as_point_fast, as_points_fast
 from .params import DynamicsParams, IAPFParams, SafetyParams
 
@@ -759,8 +759,7 @@ class SafetyFilter:
         """
         normals = polygon.inward_normals
         edge = q[None, :] @ normals.T - polygon.offsets  # = KeepIn.edge, (1, k)
-        diff = q - clear  # = ObstacleClearance.diff
-        dist = np.sqrt(np.vecdot(diff, diff))
+        diff, dist = pair_distances(q, clear)  # = ObstacleClearance.diff, .dist
         margin, rho, h_max = self.safety.boundary_margin, self.rho, self._h_max
         el, dl = edge.ravel().tolist(), dist.tolist()
         k, m = len(el), len(dl)

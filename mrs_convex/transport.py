@@ -38,7 +38,12 @@ from numpy.typing import ArrayLike, NDArray
 from .events import Event, Failure
 from .exceptions import InvalidInputError
 from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin, obstacle_array
-from .iapf import _transport_forces, candidate_targets, transport_forces
+from .iapf import (
+    _transport_forces,
+    as_point_fast,
+    as_points_fast,
+    candidate_targets,
+)
 from .params import DynamicsParams, IAPFParams, MotionParams, SafetyParams
 from .sim.escape import EscapeChoice, EscapePolicy, planned_leg
 from .sim.loop import Command, RigidBodyState, State, simulate
@@ -860,10 +865,14 @@ class RigidBodyController:
         far = False
         if ref is not None and ref[1].shape == q.shape:
             far = ref[0] - _SQRT2 * float(np.abs(q - ref[1]).max()) > self.iapf.rho_o + 1e-6
+        # = transport_forces(c, goal, q, xy, iapf): the obstacles were checked at construction
+        c = as_point_fast(state.centroid, "centroid")
+        goal = as_point_fast(goal, "goal")
+        q = as_points_fast(q, "robots")
         if far:
-            f = _transport_forces(state.centroid, goal, q, self.xy, self.iapf, out_of_range=True)
+            f = _transport_forces(c, goal, q, self.xy, self.iapf, out_of_range=True)
         else:
-            f = transport_forces(state.centroid, goal, q, self.xy, self.iapf)
+            f = _transport_forces(c, goal, q, self.xy, self.iapf)
             self._far = None if f.nearest is None else (f.nearest, q.copy())
         return Command(f.command, f.total, {"att": f.att, "rep": f.rep})
 

@@ -145,8 +145,10 @@ class DisplacementStall:
         if self._count < size:
             return False
         w = self._buf[self._next : self._next + size]
-        # = w[half:].mean(axis=0) - w[:half].mean(axis=0), without np.mean's overhead
-        shift = np.add.reduce(w[half:], axis=0) / half - np.add.reduce(w[:half], axis=0) / half
+        # = w[half:].mean(axis=0) - w[:half].mean(axis=0), without np.mean's overhead: both
+        # halves summed in one call (each sum accumulates its rows in order, as before)
+        means = np.add.reduce(w.reshape(2, half, 2), axis=1) / half
+        shift = means[1] - means[0]
         return math.sqrt(shift.dot(shift)) < self.limit  # |shift| (= np.linalg.norm)
 
     def reset(self) -> None:

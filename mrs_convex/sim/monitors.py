@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..balance import monotone_chain, support_margin
 from ..events import RobotId
 from ..exceptions import InvalidInputError
-from ..geometry import ConvexPolygon, as_points
+from ..geometry import ConvexPolygon, as_points, pair_distances
 
 __all__ = [
     "Balance",
@@ -135,16 +135,15 @@ class Clearance(Monitor):
     def _dist(self, positions: FloatArray) -> FloatArray:
         full = self._all and positions.shape[0] == self.rows.size
         q = positions if full else positions[self.rows]
-        diff = q[:, None, :] - self.obstacles[None, :, :]
-        # = np.linalg.norm(diff, axis=-1), the same operations without its overhead
-        return np.sqrt(np.vecdot(diff, diff))
+        # = np.linalg.norm(q[:, None, :] - obstacles[None, :, :], axis=-1), shared with the
+        # step's forces and filter rows
+        return pair_distances(q, self.obstacles)[1]
 
     def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
         if self.obstacles.shape[0] == 0:
             return math.inf
         if self._one is not None:  # one mover: the (m,) distances of _dist, fewer calls
-            diff = positions[self._one] - self.obstacles
-            return float(np.sqrt(np.vecdot(diff, diff)).min())
+            return float(pair_distances(positions[self._one], self.obstacles)[1].min())
         return float(self._dist(positions).min())
 
     def nearest(self, positions: FloatArray) -> tuple[int, int, float]:
