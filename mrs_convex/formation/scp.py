@@ -233,7 +233,7 @@ def linearize(problem: FormationProblem, q: FloatArray, radius: float | None) ->
     m = problem.faulty.shape[0]
     if m:
         fa, fj = _faulty_index(n, m)
-        fdiff = q[fa] - problem.faulty[fj]
+        fdiff = (q[:, None, :] - problem.faulty[None, :, :]).reshape(-1, 2)  # = q[fa] - f[fj]
         fdist = np.sqrt(np.vecdot(fdiff, fdiff))
         fh = fdist - d_r
         if radius is None:
@@ -406,21 +406,19 @@ class QpsolversSubproblem:
             ridx = np.arange(nrow)
             a_idx = np.concatenate([lin.pair_a, lin.flt_a, lin.wall_a])
             u_all = np.concatenate([lin.pair_u, lin.flt_u, lin.wall_n])
-            C[ridx, 2 * a_idx] = -u_all[:, 0]
-            C[ridx, 2 * a_idx + 1] = -u_all[:, 1]
+            # row r, columns 2a and 2a + 1 of robot a: C viewed as (rows, robot, xy)
+            C3 = C[:nrow].reshape(nrow, n, 2)
+            C3[ridx, a_idx] = -u_all
             if p:
-                C[ridx[:p], 2 * lin.pair_b] = lin.pair_u[:, 0]
-                C[ridx[:p], 2 * lin.pair_b + 1] = lin.pair_u[:, 1]
+                C3[ridx[:p], lin.pair_b] = lin.pair_u
         C[nrow:] = self._eq
         bupper = np.empty(mtot)
         blower = np.full(mtot, -1e30)
         if ms:
             bupper[:ms] = delta
             blower[:ms] = -delta
-        backoff = self.backoff
-        bupper[ms : ms + p] = lin.pair_h - backoff
-        bupper[ms + p : ms + p + r_f] = lin.flt_h - backoff
-        bupper[ms + p + r_f : ms + nrow] = lin.wall_h - backoff
+        # the right-hand sides of Eq. 2.10, 3.1, 2.8 (each minus the back-off), Eq. 2.11
+        bupper[ms : ms + nrow] = np.concatenate([lin.pair_h, lin.flt_h, lin.wall_h]) - self.backoff
         bupper[ms + nrow :] = lin.centroid_rhs
         sense = np.zeros(mtot, dtype=np.intc)
         sense[ms + nrow :] = 5
@@ -641,10 +639,10 @@ def _step_violation(
     worst = max(worst, -float(slack.min()))
     if lin.pair_a.shape[0]:
         dv = q[lin.pair_a] - q[lin.pair_b]
-        worst = max(worst, d_r - float(np.sqrt(np.min(np.vecdot(dv, dv)))))
+        worst = max(worst, d_r - math.sqrt(np.vecdot(dv, dv).min()))
     if problem.faulty.shape[0]:
         df = q[:, None, :] - problem.faulty[None, :, :]
-        worst = max(worst, d_r - float(np.sqrt(np.min(np.vecdot(df, df)))))
+        worst = max(worst, d_r - math.sqrt(np.vecdot(df, df).min()))
     return max(worst, 0.0)
 
 
