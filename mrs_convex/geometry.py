@@ -120,6 +120,30 @@ def pair_distances(points: FloatArray, obstacles: FloatArray) -> tuple[FloatArra
     return diff, dist
 
 
+#: The last :func:`edge_slack` evaluation: (point bytes, polygon, slack).
+_EDGES: tuple[bytes, ConvexPolygon, FloatArray] | None = None
+
+
+def edge_slack(point: FloatArray, polygon: ConvexPolygon) -> FloatArray:
+    """(1, k) inward signed distances ``point @ N.T - e`` of one (2,) point to the edge
+    lines of ``polygon`` (hot loops; unchecked): its minimum is
+    ``polygon.boundary_distance(point)``.
+
+    The edge field (Eq. 3.10), the boundary monitor and the keep-in rows of one step ask
+    for the same point: the last answer is kept (keyed by the point's values and the
+    polygon object, which is immutable) and returned read-only.
+    """
+    global _EDGES
+    pk = point.tobytes()
+    hit = _EDGES
+    if hit is not None and hit[1] is polygon and hit[0] == pk:
+        return hit[2]
+    slack = point[None, :] @ polygon.inward_normals.T - polygon.offsets
+    slack.setflags(write=False)
+    _EDGES = (pk, polygon, slack)
+    return slack
+
+
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """z-component of the cross product of 2-D vectors (broadcasting)."""
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidInputError
-from .geometry import ConvexPolygon, as_point, as_points, pair_distances
+from .geometry import ConvexPolygon, as_point, as_points, edge_slack, pair_distances
 from .params import IAPFParams, MotionParams
 
 __all__ = [
@@ -236,7 +236,7 @@ def edge_repulsion(
     q = np.asarray(q, dtype=float)
     goal = np.asarray(goal, dtype=float)
     # = polygon.boundary_distance(q) (same arithmetic, without re-validating q)
-    rho = float((q[None, :] @ polygon.inward_normals.T - polygon.offsets).min())
+    rho = float(edge_slack(q, polygon).min())
     if rho > params.rho_e:
         return np.zeros(2), np.zeros(2)
     rho = max(rho, _MIN_DIST)  # on or beyond the boundary: the strongest push
@@ -514,10 +514,11 @@ def local_minimum_condition(
         Arrival distance, m; defaults to ``motion.goal_tol`` (use ``motion.temp_tol``
         while heading to a temporary target).
     """
-    f = np.asarray(force, dtype=float)
+    if not _norm(np.asarray(force, dtype=float)) < motion.force_tol:
+        return False  # the usual case: the distance is not needed
     dist = _norm(np.asarray(goal, dtype=float) - np.asarray(q, dtype=float))
     arrive = motion.goal_tol if tol is None else float(tol)
-    return bool(_norm(f) < motion.force_tol and dist > arrive)
+    return bool(dist > arrive)
 
 
 def reaching_target_condition(q: ArrayLike, goal: ArrayLike, tol: float) -> bool:

@@ -139,7 +139,13 @@ from .barriers import (
     stack_rows,
 )
 from .exceptions import InvalidInputError
-from .geometry import ConvexPolygon, balance_halfplanes, convex_hull, pair_distances
+from .geometry import (
+    ConvexPolygon,
+    balance_halfplanes,
+    convex_hull,
+    edge_slack,
+    pair_distances,
+)
 from .iapf import as_point_fast, as_points_fast
 from .params import DynamicsParams, IAPFParams, SafetyParams
 
@@ -758,7 +764,7 @@ class SafetyFilter:
         wraps).
         """
         normals = polygon.inward_normals
-        edge = q[None, :] @ normals.T - polygon.offsets  # = KeepIn.edge, (1, k)
+        edge = edge_slack(q, polygon)  # = KeepIn.edge: q @ N.T - e, (1, k)
         diff, dist = pair_distances(q, clear)  # = ObstacleClearance.diff, .dist
         margin, rho, h_max = self.safety.boundary_margin, self.rho, self._h_max
         el, dl = edge.ravel().tolist(), dist.tolist()

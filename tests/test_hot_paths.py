@@ -174,3 +174,19 @@ def test_formation_gradient_equals_the_term_by_term_formula():
         v1, g1 = _value_and_gradient(q, c, w)
         v2, g2 = _gradient_term_by_term(q, c, w)
         assert v1 == v2 and _same(g1, g2)
+
+
+def test_edge_slack_is_the_boundary_distance_and_cached_by_value():
+    from mrs_convex.geometry import edge_slack
+
+    poly = _polygon()
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        q = rng.uniform(-2.5, 2.5, 2)
+        s = edge_slack(q, poly)
+        assert _same(s, q[None, :] @ poly.inward_normals.T - poly.offsets)
+        assert float(s.min()) == float(poly.boundary_distance(q))
+        assert not s.flags.writeable
+    other = _polygon(7)  # same point, another polygon: not the cached answer
+    q = np.array([0.1, 0.2])
+    assert _same(edge_slack(q, other), q[None, :] @ other.inward_normals.T - other.offsets)

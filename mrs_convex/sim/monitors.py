@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..balance import monotone_chain, support_margin
 from ..events import RobotId
 from ..exceptions import InvalidInputError
-from ..geometry import ConvexPolygon, as_points, pair_distances
+from ..geometry import ConvexPolygon, as_points, edge_slack, pair_distances
 
 __all__ = [
     "Balance",
@@ -208,7 +208,7 @@ class Boundary(Monitor):
             q = positions[self.rows[0]]
             if shift[0] != 0.0 or shift[1] != 0.0:
                 q = q - shift
-            return float((q[None, :] @ self._nt - self._off).min())
+            return float(edge_slack(q, self.polygon).min())  # q @ N.T - e, shared
         return float(np.min(self._distances(positions, centroid)))
 
     def explain(
