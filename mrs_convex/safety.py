@@ -583,7 +583,12 @@ class SafetyFilter:
             return self._run_dynamic(
                 vn, v, limits, [clearance], poly.limit, a_b, zmp, margins, t0, (2,)
             )
-        rows = clearance.qp_rows(2, self.rate, self._h_max)
+        if clearance.clearance - self.rho >= self._h_max:
+            # every row implied by the box (min h = min dist - rho: rounding is monotone),
+            # as qp_rows would find row by row: no rows
+            rows = Rows(np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+        else:
+            rows = clearance.qp_rows(2, self.rate, self._h_max)
         return self._run(vn, rows, margins, t0, shape=(2,))
 
     def filter_movers(
