@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .events import Event, Failure
 from .exceptions import InfeasibleError, InvalidInputError
-from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin
+from .geometry import ConvexPolygon, Obstacle, as_point, as_points, hull_margin, obstacle_array
 from .params import (
     RECONFIGURE_MODES,
     DynamicsParams,
@@ -943,7 +943,14 @@ class _MissionRun:
         self, newly: list[int], survivors: list[int], heading: int, where: str
     ) -> Failure | bool | None:
         """The on-the-move transition (:mod:`.onthemove`); ``False``: refused (pause)."""
-        from .onthemove import can_hold, sweep_conflict, zmp_radius
+        from .onthemove import (
+            brake_path,
+            brake_room,
+            can_hold,
+            start_rate,
+            sweep_conflict,
+            zmp_radius,
+        )
 
         team = self.team
         dyn = self.on_the_move.keywords["dynamics"]  # type: ignore[union-attr]
@@ -955,6 +962,17 @@ class _MissionRun:
         a_slow = 0.25 * dyn.drive_accel * math.cos(math.pi / dyn.polygon_sides)
         rho = float(self.on_the_move.keywords["reposition"].rho_c) + 0.05  # type: ignore[union-attr]
         conflict = sweep_conflict(rel, frel, self.velocity, rho, a_slow, survivors)
+        # the transition's first steps brake at its start rate: straight braking from the
+        # fault must stay clear of every world-fixed obstacle (the filter's clearance)
+        kw = self.on_the_move.keywords  # type: ignore[union-attr]
+        motion, safety = kw["motion"], kw["safety"]
+        keep = float(safety.clearance if safety.clearance is not None else kw["reposition"].rho_c)
+        env = obstacle_array(list(self._all_obstacles()))
+        world = np.vstack([env.reshape(-1, 2), frel + team.polygon.centroid])
+        a0 = start_rate(rel, dyn, safety.verify_tol / motion.dt)
+        room = brake_room(rel + team.polygon.centroid, world, self.velocity, keep)
+        sp = float(np.linalg.norm(self.velocity))
+        r = motion.dt * (dyn.drive_accel + dyn.friction_accel)
         reason = None
         if not can_hold(rel, radius):
             reason = (
@@ -965,6 +983,11 @@ class _MissionRun:
             reason = (
                 f"robot {conflict[0]} lies in the sweep of failed robot {newly[conflict[1]]} "
                 "within the braking distance: it would collide on the move"
+            )
+        elif room is not None and brake_path(sp, a0, motion.dt, r) > room[0]:
+            reason = (
+                f"robot {survivors[room[1]]} could not stop at the transition's rate "
+                f"({a0:.3f} m/s^2) clear of an obstacle: it would collide on the move"
             )
         if reason is not None:
             self.events.append(

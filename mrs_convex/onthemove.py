@@ -154,8 +154,11 @@ __all__ = [
     "RECONFIGURE_MODES",
     "TransitionController",
     "TransitionResult",
+    "brake_path",
+    "brake_room",
     "can_hold",
     "mover_load_bound",
+    "start_rate",
     "transition",
     "zmp_disc_rows",
 ]
@@ -168,7 +171,10 @@ FloatArray = NDArray[np.float64]
 #: Sides of the K-gons that enclose the ZMP disc (load bound and balance cones).
 ZMP_SIDES = 8
 #: Half-size of the box about the mover in which the load bound holds, m.
-LOAD_BOX = 0.1
+LOAD_BOX = 0.15
+#: Half-size of the boxes along the straight move that give the move's load bound, m
+#: (larger than ``LOAD_BOX``: the boxes the mover enters off the line then keep it).
+PATH_BOX = 0.25
 _TOL = 1e-9
 #: The smallest load bound phi a move may start or go on with (below: queue_stuck).
 PHI_MIN = 0.05
@@ -302,6 +308,60 @@ def sweep_conflict(
     return None
 
 
+def brake_room(
+    points: FloatArray, obstacles: FloatArray, velocity: FloatArray, rho: float
+) -> tuple[float, int, int] | None:
+    """How far ``points`` can travel straight along ``velocity`` before one comes within
+    ``rho`` of an obstacle (world frame, m): ``(room, point, obstacle)`` of the first such
+    contact, or ``None`` if none ever does (or the velocity is 0).
+
+    Braking straight at any rate moves every point along v^ (the brake fallback's path);
+    it stays clear iff its path length is below ``room``. A point already within ``rho``
+    of an obstacle has room 0.
+    """
+    speed = float(np.linalg.norm(velocity))
+    if points.shape[0] == 0 or obstacles.shape[0] == 0:
+        return None
+    r = obstacles[None, :, :] - points[:, None, :]  # (p, o, 2)
+    dist2 = np.einsum("ijk,ijk->ij", r, r)
+    if float(dist2.min()) < rho * rho:
+        i, j = np.unravel_index(int(np.argmin(dist2)), dist2.shape)
+        return 0.0, int(i), int(j)
+    if speed <= 1e-12:
+        return None
+    d = velocity / speed
+    along = r @ d
+    perp2 = np.maximum(dist2 - along * along, 0.0)
+    hit = (perp2 < rho * rho) & (along > 0.0)
+    if not np.any(hit):
+        return None
+    entry = np.where(hit, along - np.sqrt(np.maximum(rho * rho - perp2, 0.0)), np.inf)
+    i, j = np.unravel_index(int(np.argmin(entry)), entry.shape)
+    return float(entry[i, j]), int(i), int(j)
+
+
+def brake_path(speed: float, a_brake: float, dt: float, r: float = 0.0) -> float:
+    """Length of a step at ``speed`` and the braking at ``a_brake`` after it, m (with the
+    braking barriers' linearisation slack ``r^2 / (2 a_b)``, r the largest velocity change
+    of a step)."""
+    return dt * speed + (speed * speed + r * r) / (2.0 * a_brake)
+
+
+def start_rate(supports: FloatArray, dynamics: DynamicsParams, tol_a: float = 0.0) -> float:
+    """The object's braking rate on the move before any survivor moves, m/s^2.
+
+    The inradius of the smaller of the friction and drive polygons (lowered by the QP's
+    verification slack ``tol_a``, m/s^2) and the ZMP braking limit of the ``supports``
+    (relative to c_o), as :meth:`TransitionController._rates` with phi = 1.
+    """
+    d = dynamics
+    cos = math.cos(math.pi / d.polygon_sides)
+    a_b = (min(d.friction_accel, d.drive_accel) - tol_a / cos) * cos
+    depth = support_margin(np.zeros(2), supports)
+    lim = (d.gravity / d.com_height) * (depth - d.zmp_margin - tol_a * d.com_height / d.gravity)
+    return min(a_b, lim) if lim > 0 else a_b
+
+
 def can_hold(supports: FloatArray, radius: float) -> bool:
     """Whether ``supports`` (relative to c_o) hold the disc of ``radius`` about c_o."""
     return support_margin(np.zeros(2), supports) >= radius - _TOL
@@ -311,15 +371,23 @@ def can_hold(supports: FloatArray, radius: float) -> bool:
 # QP rows on x = (v, w)
 # ---------------------------------------------------------------------------------------
 class _Linear(Barrier):
-    """Barriers with a given value h (m,) and Jacobian J (m, 4) on x = (v, w)."""
+    """Barriers with a given value h (m,) and Jacobian J (m, 4) on x = (v, w).
 
-    box_factor = 2.0
+    ``box_factor`` (the braking rows drop a row whose h exceeds ``box_factor`` times the
+    largest step-and-braking path of one block) is the largest sum of the block norms of
+    a row: a row on (v, u / kappa) has block norms 1 and kappa, so its h can fall by
+    (1 + kappa) such paths (a fixed 2 dropped rows that could be violated for kappa > 1).
+    """
+
     kind = "on-the-move"
 
     def __init__(self, h: FloatArray, jac: FloatArray, labels: Sequence[str]) -> None:
         self.h = h
         self.jac = jac
         self.labels = list(labels)
+        blocks = jac.reshape(jac.shape[0], -1, 2)
+        norms = np.sqrt(np.einsum("rik,rik->ri", blocks, blocks)).sum(axis=1)
+        self.box_factor = max(1.0, float(norms.max()) if norms.size else 1.0) * (1.0 + 1e-9)
 
     def compute_barrier(self) -> FloatArray:
         return self.h
@@ -368,6 +436,7 @@ class _Move:
     target: FloatArray
     phi: float
     t_end: float | None = None
+    reached: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -377,6 +446,7 @@ class _Move:
             "start": self.start.tolist(),
             "target": self.target.tolist(),
             "phi": self.phi,
+            "reached": self.reached,
         }
 
 
@@ -507,6 +577,19 @@ class TransitionController:
         self.stuck = False
         self.phi = 1.0
         self._box: tuple[FloatArray, FloatArray] | None = None
+        self.restarts = 0
+        self.held = False  # the mover's box was not renewed: it stops and re-queues
+        self._bound_cache: dict[tuple[int, bytes], tuple[float, tuple[FloatArray, FloatArray]]] = {}
+        # the braking rates of the current move (object a_b, relative kappa a_b): fixed
+        # for a whole move so that every step's braking promise holds at the next step
+        self.a_b_move: float | None = None
+        self.kappa = 1.0
+        self.a_b_now = math.inf  # the rate the last step's rows were built with
+        #: slack of one verified QP answer as an acceleration, m/s^2 (rows tightened by it)
+        self.tol_a = safety.verify_tol / motion.dt
+        self._handoff: FloatArray | None = None  # the finished mover's last relative velocity
+        self._handoff_rate = math.inf
+        self._slow: float | None = None  # cap on the object's speed so a move can start
         self._cone: tuple[FloatArray, FloatArray] | None = None
         self.samples: list[tuple[float, ...]] = []  # per filtered step
         self._hull_key: bytes | None = None
@@ -545,15 +628,124 @@ class TransitionController:
             )
         return sorted(self.pending, key=lambda i: key[i])
 
-    def _bound(self, row: int) -> float:
-        p = self.src.rel[row]
-        lo, hi = p - LOAD_BOX, p + LOAD_BOX
+    def _box_bound(
+        self, row: int, centre: FloatArray, half: float = LOAD_BOX
+    ) -> tuple[float, tuple[FloatArray, FloatArray]]:
+        """phi = 1 - lambda* for ``row`` kept in the box of half-size ``half`` about
+        ``centre`` (relative), and that box."""
+        lo, hi = centre - half, centre + half
         lam = mover_load_bound(self._others(row), [(lo, hi)], self.rho_z)
-        self._box = (lo, hi)
-        return 1.0 - lam
+        return 1.0 - lam, (lo, hi)
+
+    def _bound(self, row: int) -> tuple[float, tuple[FloatArray, FloatArray]]:
+        """phi for a move of ``row`` to its spot and the first box the mover is kept in.
+
+        phi is the smallest bound of the boxes of half-size ``PATH_BOX`` about points at
+        most ``LOAD_BOX`` apart on the straight segment to the spot (where the mover goes,
+        give or take a swerve): the boxes of half-size ``LOAD_BOX`` it enters later then
+        mostly keep the move's rates (:meth:`_next_box`). The first box is ahead of the
+        mover (centred half a box toward the spot).
+        Cached while the supports stand still (a waiting queue asks every step).
+        """
+        p, q = self.src.rel[row], self.spots[row]
+        key = (row, self.src.rel.tobytes())
+        hit = self._bound_cache.get(key)
+        if hit is not None:
+            return hit
+        dist = float(np.linalg.norm(q - p))
+        n = max(1, min(24, math.ceil(dist / LOAD_BOX)))
+        ahead = (q - p) * min(1.0, 0.5 * LOAD_BOX / dist) if dist > 1e-12 else np.zeros(2)
+        phi, box = self._box_bound(row, p + ahead)
+        for t in np.linspace(0.0, 1.0, n + 1):
+            phi = min(phi, self._box_bound(row, p + t * (q - p), PATH_BOX)[0])
+        self._bound_cache = {key: (phi, box)} if len(self._bound_cache) > 64 else self._bound_cache
+        self._bound_cache[key] = (phi, box)
+        return phi, box
+
+    def _next_box(self, m: int) -> None:
+        """The mover nears its box's face: a new box about it, if the move's rates hold.
+
+        Accepted when its bound is at least the move's phi (the rows keep that phi), or
+        lower but with the same braking rates (a_b and kappa: the friction rows then use
+        the new phi; the cone, built for the larger disc, still covers it). Otherwise the
+        box stays and its rows hold the mover (the braking promise at the move's rates
+        is never broken); the mover is then ``held``: once it is at rest relative to the
+        object it carries again and waits in the queue to start afresh.
+        """
+        p, u = self.src.rel[m], self.src.u
+        su = float(np.linalg.norm(u))
+        ahead = 0.5 * LOAD_BOX * u / su if su > 1e-9 else np.zeros(2)
+        phi, box = self._box_bound(m, p + ahead)
+        if phi >= self.phi - 1e-12:
+            self._box = box
+            return
+        if phi > PHI_MIN:
+            a_b, kappa = self._rates(phi)
+            if abs(a_b - self.a_b_move) <= 1e-12 and abs(kappa - self.kappa) <= 1e-12:  # type: ignore[operator]
+                self._box, self.phi = box, phi
+                return
+        self.held = True
+
+    def _limits(self, phi: float) -> tuple[float, float]:
+        """Object and drive limits R, m/s^2, lowered by the QP's verification slack.
+
+        A verified answer may miss a facet by ``verify_tol`` (m/s): the facets of limits
+        lowered by ``verify_tol / (dt cos(pi/N))`` then keep the real ones.
+        """
+        d = self.dyn
+        slack = self.tol_a / math.cos(math.pi / d.polygon_sides)
+        return min(d.friction_accel * phi, d.drive_accel) - slack, d.drive_accel - slack
+
+    def _rates(self, phi: float, moving: bool = True) -> tuple[float, float]:
+        """(a_b, kappa) for a move with load bound ``phi`` (support hull: the current one).
+
+        a_b <= the object's friction inradius, half the drive's inradius (only while a
+        survivor moves) and the ZMP braking limit; the mover brakes relative to the object
+        at kappa a_b = (drive inradius) - a_b, so its world braking stays within its
+        drive. Without a mover the object brakes like the transport leg (the whole drive
+        inradius).
+        """
+        cos = math.cos(math.pi / self.dyn.polygon_sides)
+        r_obj, r_drv = self._limits(phi)
+        a_b = min(r_obj * cos, (0.5 if moving else 1.0) * r_drv * cos)
+        hull, _ = self._hull_rows()
+        if hull is not None:
+            lim = self._zmp(hull).braking_limit
+            if lim > 0:
+                a_b = min(a_b, lim)
+        return a_b, max(1.0, r_drv * cos / a_b - 1.0)
+
+    def _zmp(self, hull: tuple[FloatArray, FloatArray]) -> ZmpLimit:
+        d = self.dyn
+        # the margin grows by the verification slack (as a ZMP shift, (h/g) tol_a)
+        margin = d.zmp_margin + self.tol_a * d.com_height / d.gravity
+        return ZmpLimit(self.src.v, hull[0], hull[1], d.com_height, d.gravity, margin, self.dt)
+
+    def _brakes_in_time(self, a_new: float) -> tuple[bool, float]:
+        """Whether every survivor can stop at ``a_new`` clear of the world-fixed obstacles.
+
+        At a move's start every survivor moves with the object (the new mover's relative
+        velocity is 0): braking straight at ``a_new`` after one step moves each along v^ by
+        at most :func:`brake_path` (with the linearisation slack); if that is below the
+        :func:`brake_room` of every survivor the brake fallback at the new rate is safe.
+        Returns (ok, the largest speed at which it would be, m/s).
+        """
+        room = brake_room(self.src.c + self.src.rel, self.world_obs, self.src.v, self.rho)
+        if room is None:
+            return True, math.inf
+        sp = float(np.linalg.norm(self.src.v))
+        r = self.dt * (self.dyn.drive_accel + self.dyn.friction_accel)
+        ok = brake_path(sp, a_new, self.dt, r) <= room[0]
+        # the speed whose path fits: dt s + (s^2 + r^2) / (2 a) = room
+        a, dt = a_new, self.dt
+        disc = (a * dt) ** 2 + 2.0 * a * room[0] - r * r
+        vmax = max(-a * dt + math.sqrt(disc), 0.0) if disc > 0 else 0.0
+        return ok, vmax
 
     def _start_next(self) -> None:
         self.blocked = {}
+        self._slow = None
+        waiting = False  # a robot waits only for the object to slow down
         for i in self._order():
             k = self.robot_ids[i]
             others = self._others(i)
@@ -561,7 +753,7 @@ class TransitionController:
             if d_spot.size and float(d_spot.min()) < self.riapf.rho_c:
                 self.blocked[k] = "its spot is occupied (within rho_c)"
                 continue
-            phi = self._bound(i)
+            phi, box = self._bound(i)
             if phi <= PHI_MIN:
                 self.blocked[k] = f"it would carry almost all the load (phi = {phi:.3f})"
                 continue
@@ -578,7 +770,21 @@ class TransitionController:
                 )
                 self.events.append(Event("deferred", k, self.t, detail={"reason": self.blocked[k]}))
                 continue
+            a_new, kappa = self._rates(phi)
+            if a_new < self.a_b_now - 1e-12:
+                ok, vmax = self._brakes_in_time(a_new)
+                if not ok:  # the braking promise of the last step was for a larger rate
+                    self.blocked[k] = (
+                        f"the object could not stop at its rate with it moving "
+                        f"(a_b = {a_new:.3f} m/s^2): slowing to {vmax:.3f} m/s"
+                    )
+                    waiting = True
+                    self._slow = vmax if self._slow is None else max(self._slow, vmax)
+                    continue
             self.src.mover = i
+            self._box = box
+            self.a_b_move, self.kappa = a_new, kappa
+            self._slow = None
             self.src.u = np.zeros(2)
             self.phi = phi
             self._cone = (normals, offsets)
@@ -598,7 +804,7 @@ class TransitionController:
                 )
             )
             return
-        if self.pending:
+        if self.pending and not waiting:
             self.stuck = True
 
     def _bookkeeping(self) -> None:
@@ -606,48 +812,48 @@ class TransitionController:
         if m is not None:
             err = float(np.linalg.norm(self.src.rel[m] - self.spots[m]))
             rel_speed = float(np.linalg.norm(self.src.u))
-            if err <= self.motion.goal_tol and rel_speed <= self._a_b() * self.dt:
+            done = err <= self.motion.goal_tol
+            if (done or self.held) and rel_speed <= self._a_b() * self.dt:
+                self._handoff = self.src.u.copy()  # the hand-off step keeps its drive
+                self._handoff_rate = self._a_b()
                 k = self.robot_ids[m]
                 self.moves[-1].t_end = self.t
+                self.moves[-1].reached = done
+                detail: dict[str, Any] = {"position": self.src.rel[m].tolist(), "error": err}
+                if not done:
+                    detail["reason"] = "held: its load box could not be renewed at the move's rates"
                 self.events.append(
-                    Event(
-                        "reached",
-                        k,
-                        self.t,
-                        detail={"position": self.src.rel[m].tolist(), "error": err},
-                    )
+                    Event("reached" if done else "deferred", k, self.t, detail=detail)
                 )
+                if not done:  # it carries where it stopped and starts afresh later
+                    self.pending.append(m)
+                    self.restarts += 1
+                self.held = False
                 self.src.mover = None
                 self.src.u = np.zeros(2)
                 self.phi = 1.0
                 self._cone = None
+                self._box = None
+                self.a_b_move = None
             elif self._box is not None:
                 lo, hi = self._box
                 p = self.src.rel[m]
-                # the next position stays within |u| dt + (a_drive + R_obj) dt^2 (x2)
+                # renewed before its face binds: within a step and the relative braking
+                # path (at kappa a_b) of a face, plus 2 cm
                 su = float(np.linalg.norm(self.src.u))
-                step = 2.0 * self.dt * (su + (self.dyn.drive_accel + self._a_obj()) * self.dt)
+                step = (
+                    self.dt * (su + (self.dyn.drive_accel + self.dyn.friction_accel) * self.dt)
+                    + su * su / (2.0 * self.kappa * self._a_b())
+                    + 0.02
+                )
                 if np.any(p - step < lo) or np.any(p + step > hi):
-                    # a bound for the new box; never above the one the cone was built
-                    # for (its disc radius rho_z phi_0 + delta must cover rho_z phi)
-                    phi = min(self.moves[-1].phi, self._bound(m))
-                    if phi <= PHI_MIN:  # the mover could carry (almost) all the load
-                        k = self.robot_ids[m]
-                        self.blocked = {k: f"it would carry almost all the load (phi = {phi:.3f})"}
-                        self.stuck = True  # ends the run: kind queue_stuck (no 0 / 0)
-                    else:
-                        self.phi = phi
+                    self._next_box(m)
         if self.src.mover is None and self.pending and not self.stuck:
             self._start_next()
 
-    def _a_obj(self) -> float:
-        d = self.dyn
-        return min(d.friction_accel * self.phi, d.drive_accel)
-
     def _a_b(self) -> float:
-        return min(
-            self._a_obj() * math.cos(math.pi / self.dyn.polygon_sides), 0.5 * self.a_drive_in
-        )
+        """The object's braking rate now (the move's, else the one of phi = 1)."""
+        return self.a_b_move if self.a_b_move is not None else self._rates(1.0, False)[0]
 
     # -- sim.Controller ---------------------------------------------------------------------
     def point(self, state: State) -> FloatArray:
@@ -669,6 +875,8 @@ class TransitionController:
         a_env = 0.5 * self._a_b()
         dist = float(np.linalg.norm(self.goal - c))
         cap = math.sqrt(2.0 * a_env * dist)
+        if self._slow is not None:  # a move waits for the object to slow down
+            cap = min(cap, self._slow)
         sp = float(np.linalg.norm(v_nom))
         if sp > cap:
             v_nom = v_nom * (cap / sp)
@@ -739,20 +947,27 @@ class TransitionController:
         n = len(self.robot_ids)
         carriers = [i for i in range(n) if i != m]
         sides = dyn.polygon_sides
-        r_obj = min(dyn.friction_accel * self.phi, dyn.drive_accel)
+        r_obj, r_drv = self._limits(self.phi)  # lowered by the verification slack
         obj_poly = AccelerationPolygon(src.v[None, :], r_obj, sides, dt, "friction")
-        drv = AccelerationPolygon((src.v + src.u)[None, :], dyn.drive_accel, sides, dt, "drive")
-        a_b = min(obj_poly.inradius, 0.5 * drv.inradius)
+        drv = AccelerationPolygon((src.v + src.u)[None, :], r_drv, sides, dt, "drive")
         hull, bal = self._hull_rows()
-        zmp = None
-        if hull is not None:
-            zmp = ZmpLimit(src.v, hull[0], hull[1], dyn.com_height, dyn.gravity, dyn.zmp_margin, dt)
-            if zmp.braking_limit > 0:
-                a_b = min(a_b, zmp.braking_limit)
+        zmp = None if hull is None else self._zmp(hull)
+        if self.a_b_move is not None:
+            # fixed for the whole move (the previous step's braking promise was made at
+            # these rates); the cone keeps the ZMP disc of radius rho_z phi + delta
+            # supported, so the ZMP braking limit is not below a_b
+            a_b, kappa = self.a_b_move, self.kappa
+            if zmp is not None and zmp.braking_limit < a_b - 1e-9:
+                logger.warning(
+                    "on the move: ZMP braking limit %.4f below the move's rate %.4f",
+                    zmp.braking_limit, a_b,
+                )  # fmt: skip
+        else:
+            a_b, kappa = self._rates(self.phi, moving=False)
+        self.a_b_now = a_b
         # The second block is u / kappa: the filter's braking policy brakes every block at
         # one rate a_b, so u brakes at kappa a_b, and the mover's world braking
         # a_b + kappa a_b stays within its drive inradius.
-        kappa = max(1.0, drv.inradius / a_b - 1.0)
         v_prev = np.concatenate([src.v, src.u / kappa])
         limits: list[Any] = [_Given(obj_poly.qp_rows(4, 0.0, 0.0), sides)]
         drows = drv.qp_rows(2, 0.0, 0.0)
@@ -761,6 +976,19 @@ class TransitionController:
                 Rows(np.hstack([drows.A, kappa * drows.A]), drows.b, drows.h, drows.label), sides
             )
         )
+        handoff = self._handoff
+        self._handoff = None
+        if handoff is not None:
+            # the hand-off step still brakes at the finished move's rate: its world
+            # braking a_b + |u| / dt <= 2 a_b stays within the drive
+            a_b = min(a_b, self._handoff_rate)
+            self.a_b_now = a_b
+            # the mover that just finished carries from now on: its world velocity goes
+            # from v + u to the object's next velocity, within its drive
+            hrows = AccelerationPolygon(
+                (src.v + handoff)[None, :], r_drv, sides, dt, "hand-off drive"
+            ).qp_rows(2, 0.0, 0.0)
+            limits.append(_Given(_pad(hrows, 0)))
         if zmp is not None:
             limits.append(_Given(_pad(zmp.qp_rows(2, 0.0, 0.0), 0)))
         rel = src.rel
@@ -809,6 +1037,17 @@ class TransitionController:
                     [f"mover keep-in edge {j}" for j in range(h.size)],
                 )
             )
+            if self._box is not None:  # phi holds while the mover stays in its box
+                lo, hi = self._box
+                eye = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+                h = np.concatenate([rel[m] - lo, hi - rel[m]])
+                barriers.append(
+                    _Linear(
+                        h,
+                        np.hstack([np.zeros_like(eye), ku * eye]),
+                        [f"mover load box face {j}" for j in range(4)],
+                    )
+                )
             if self._cone is not None and self._cone[0].shape[0]:
                 cn, co = self._cone
                 h = cn @ rel[m] - co
@@ -834,6 +1073,9 @@ class TransitionController:
         a_w = (x[:2] + x[2:] - src.v - src.u) / dt
         na_v = math.hypot(a_v[0], a_v[1])
         na_w = math.hypot(a_w[0], a_w[1])
+        if handoff is not None:
+            a_h = (x[:2] - src.v - handoff) / dt
+            na_w = max(na_w, math.hypot(a_h[0], a_h[1]))
         zmp_depth = math.inf if zmp is None else zmp.zmp_margin(a_v)
         self.samples.append(
             (

@@ -143,7 +143,8 @@ def test_on_the_move_holds_in_mujoco(missions: dict[str, mc.MissionResult]) -> N
     res = missions["on_the_move"]
     rec = motion_record(res)
     kinds = [s.kind for s in rec.stages]
-    assert kinds == ["transport", "transition", "transport"]
+    # the last leg is left out when the transition ends at the goal (a one-row leg)
+    assert kinds[:2] == ["transport", "transition"] and kinds[2:] in ([], ["transport"])
     # the failed robot is lowered from the fault on, the mover slides while it moves
     from mrs_convex.physics.record import LOWERED, SLIDE
 
