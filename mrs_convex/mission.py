@@ -879,7 +879,7 @@ class _MissionRun:
             return None
         survivors = [k for k in team.ids if k not in newly]
         if self.mode == "on_the_move" and heading is not None and len(survivors) >= 3:
-            done = self._on_the_move(newly, survivors, heading, where)
+            done = self._on_the_move(newly, survivors, heading, where, leg)
             if done is not False:
                 return done  # type: ignore[return-value]
             why = self._brake_to_rest(heading)
@@ -940,15 +940,19 @@ class _MissionRun:
         return None
 
     def _on_the_move(
-        self, newly: list[int], survivors: list[int], heading: int, where: str
+        self, newly: list[int], survivors: list[int], heading: int, where: str, leg: int
     ) -> Failure | bool | None:
-        """The on-the-move transition (:mod:`.onthemove`); ``False``: refused (pause)."""
+        """The on-the-move transition (:mod:`.onthemove`); ``False``: refused (pause).
+
+        A transition that stalls (kind ``trapped``: no progress in
+        ``onthemove.STALL_TIME``) brakes to rest and the survivors finish under the still
+        object, as the pause does (event ``pause_fallback``).
+        """
         from .onthemove import (
             brake_path,
             brake_room,
             can_hold,
             start_rate,
-            sweep_conflict,
             zmp_radius,
         )
 
@@ -957,13 +961,12 @@ class _MissionRun:
         rel = team.q[[team.ids.index(k) for k in survivors]] - team.polygon.centroid
         frel = team.q[[team.ids.index(k) for k in newly]] - team.polygon.centroid
         radius = zmp_radius(dyn) + dyn.zmp_margin
-        # the object's slowest braking on the move: a quarter of the drive's inradius
-        # (a_b <= half of it; the friction bound with a mover can halve it again)
-        a_slow = 0.25 * dyn.drive_accel * math.cos(math.pi / dyn.polygon_sides)
-        rho = float(self.on_the_move.keywords["reposition"].rho_c) + 0.05  # type: ignore[union-attr]
-        conflict = sweep_conflict(rel, frel, self.velocity, rho, a_slow, survivors)
-        # the transition's first steps brake at its start rate: straight braking from the
-        # fault must stay clear of every world-fixed obstacle (the filter's clearance)
+        # the transition's first steps brake at its start rate (a move starts only when
+        # straight braking at its own rate clears, onthemove._brakes_in_time): straight
+        # braking from the fault must stay clear of every world-fixed obstacle, the failed
+        # robots included (the filter's clearance). This replaces the sweep test of the
+        # failed robots at a quarter of the drive's inradius (the slowest rate a move
+        # could have had, when moves started whatever their rate).
         kw = self.on_the_move.keywords  # type: ignore[union-attr]
         motion, safety = kw["motion"], kw["safety"]
         keep = float(safety.clearance if safety.clearance is not None else kw["reposition"].rho_c)
@@ -978,11 +981,6 @@ class _MissionRun:
             reason = (
                 f"the survivors alone do not hold the ZMP disc (radius {radius:.3f} m) about "
                 f"the centroid without robots {newly}"
-            )
-        elif conflict is not None:
-            reason = (
-                f"robot {conflict[0]} lies in the sweep of failed robot {newly[conflict[1]]} "
-                "within the braking distance: it would collide on the move"
             )
         elif room is not None and brake_path(sp, a0, motion.dt, r) > room[0]:
             reason = (
@@ -1023,6 +1021,21 @@ class _MissionRun:
         team.polygon = res.final_polygon
         team.t = t1
         self.velocity = np.array(res.final_velocity, dtype=float)
+        rec = res.failure_record
+        if not res.success and rec is not None and rec.kind == "trapped":
+            self.events.append(
+                Event(
+                    "pause_fallback",
+                    "mrs",
+                    team.t,
+                    by=tuple(f"robot {k}" for k in newly),
+                    detail={"reason": f"the transition stalled: {res.failure}", "where": where},
+                )
+            )
+            why = self._brake_to_rest(heading)
+            if why is not None:
+                return why
+            return self._reposition_still(survivors, leg, where)
         if not res.success:
             return _wrap(
                 res.failure_record,
@@ -1030,6 +1043,39 @@ class _MissionRun:
                 f"transition at {where}",
                 t1,
             )
+        return None
+
+    def _reposition_still(self, survivors: list[int], leg: int, where: str) -> Failure | None:
+        """The survivors reposition under the still object (Sec. 3.5-3.6, no new fault);
+        the formation keeps d_r from the obstacles and failed robots under it (Eq. 3.1)."""
+        team = self.team
+        obs = self._all_obstacles()
+        xy = obstacle_array(list(obs)).reshape(-1, 2)
+        under = xy[np.asarray(team.polygon.contains(xy), dtype=bool)] if xy.size else xy
+        try:
+            res = self.reconfigure(
+                team.polygon, team.q, [], obs, robot_ids=list(team.ids), t0=team.t,
+                avoid=under if under.shape[0] else None,
+            )  # fmt: skip
+        except InfeasibleError as exc:
+            return Failure(
+                "infeasible",
+                team.t,
+                None,
+                (),
+                f"reconfiguration at {where} (after the transition stalled) is infeasible: {exc}",
+                stage=f"reconfiguration at {where}",
+            )
+        t1 = _end_time(res, team.t)
+        self.stages.append(
+            MissionStage("reconfiguration", leg, team.t, t1, res, tuple(team.ids), where)
+        )
+        self.events.extend(res.events)
+        self.margins.update(res)
+        team.keep(survivors, _survivor_positions(res, team.ids, survivors))
+        team.t = t1
+        if not res.success:
+            return _reconfiguration_failed(res, where, t1)
         return None
 
     def _record_leg(self, team: _Team, leg: int, tr: TransportResult) -> float:

@@ -37,8 +37,9 @@ The model
 
   where Z is the regular K-gon circumscribing the disc of radius rho_z = h eta mu
   about c_o (every ZMP the limit below allows: |a| <= eta mu g) and B_j a box of
-  half-size ``box`` about the mover's position (every position it reaches before the
-  bound is recomputed). With y_j = n_j p_j the constraint p_j in B_j is linear
+  half-size ``LOAD_BOX`` ahead of the mover (rows keep it inside, so the bound holds for
+  every position it reaches; the box is renewed ahead of it as it nears a face, see the
+  rates below). With y_j = n_j p_j the constraint p_j in B_j is linear
   (lo n_j <= y_j <= hi n_j), so lambda* is a small LP (``scipy.optimize.linprog``,
   :func:`mover_load_bound`). The carriers then hold at least (1 - lambda*) m g, their
   friction at most mu (1 - lambda*) m g, and the object cannot slip on them if
@@ -77,12 +78,34 @@ its brake fallback):
   clear of every carrier, inside the object and inside the ZMP-disc cone ((0, kappa g):
   rows in the object's frame).
 
+* the mover inside its load box ((0, kappa I) rows);
+* at the step a mover hands off (it carries from then on): its drive polygon about its
+  last world velocity v + u on the object's next velocity.
+
+The friction, drive and ZMP limits are lowered by the QP's verification slack
+(``verify_tol / dt``: a verified answer may miss a facet by ``verify_tol``).
+
 The filter's braking policy brakes every block at one rate a_b <= min(the object's
 friction inradius, the ZMP braking limit, half the drive inradius); the scale
 kappa = a_drive_in / a_b - 1 makes the relative velocity brake at kappa a_b, so the
 mover's world braking a_b + kappa a_b stays within its drive. When no command satisfies
 every row the filter brakes both along their velocities (status ``"brake"``; never an
 unchecked command).
+
+**The rates stay fixed for a whole move.** A braking-aware row promises that braking at
+*this step's* rates from the next state keeps it; if a_b or kappa a_b changed at the next
+step, the promise (and the brake fallback) no longer holds. So a_b and kappa are set when
+a move starts and kept until it ends: phi is the smallest bound of the boxes of
+half-size ``PATH_BOX`` along the straight move (:meth:`TransitionController._bound`), the
+box rows keep the mover where that phi holds, and a renewed box is accepted only if its
+bound is at least phi or gives the same rates (else the mover is *held*: it stops
+relative to the object, carries, and re-queues to start afresh). The cone keeps the disc
+rho_z phi + delta in the support hull, so the ZMP braking limit stays above a_b. Without a
+mover the object brakes at the transport leg's rate (the whole drive inradius); a larger
+rate at a hand-off only shortens the braking paths. A *lower* rate at a move's start is
+allowed only if straight braking at it clears every world-fixed obstacle
+(:func:`brake_room`, :func:`brake_path`: the brake fallback's path); else the move waits
+and the object's nominal speed is capped until it does.
 
 The order (Sec. 3.6 generalised to a moving object)
 ---------------------------------------------------
@@ -92,17 +115,24 @@ robot moves through the object's frame along -v; a survivor within ``rho + 0.1``
 that ray must leave it or the object must steer around), nearest first, then the others
 in increasing thesis number. The robot at the head moves if both its current position
 and its spot satisfy the ZMP-disc cone of the others (so the straight move is balanced,
-the thesis's test with the dynamic margin) and no other robot stands within rho_c of its
-spot; else it is deferred and the next one tries. A mover is done when it is within
+the thesis's test with the dynamic margin), no other robot stands within rho_c of its
+spot, and the object can brake at the move's rate (above); else it is deferred and the
+next one tries (a robot waiting only for the object to slow down does not make the queue
+stuck). A mover is done when it is within
 ``goal_tol`` of its spot and moves with the object (relative speed <= a_b dt); it then
 carries (its velocity becomes the object's: a change of at most a_b dt, like the
 kernel's final stop). The transition ends when every survivor is on its spot; the
 transport leg then continues with the object's velocity (``transport(..., v0=)``).
 A queue in which no waiting robot may move fails with kind ``"queue_stuck"``.
 
+The mission (``run_mission``) falls back to the pause when the survivors alone do not
+hold the ZMP disc of radius rho_z + delta, or when straight braking at the transition's
+start rate (:func:`start_rate`) from the fault would not clear a world-fixed obstacle or
+failed robot.
+
 What is not done: several movers at once, the temporary targets of Sec. 3.4 for a
-trapped mover (a trapped mover runs into ``motion.max_time``), the kinematic model
-(on the move needs ``dynamics``).
+trapped mover (a mover trapped in an IAPF local minimum runs into ``motion.max_time``),
+the kinematic model (on the move needs ``dynamics``).
 """
 
 from __future__ import annotations
@@ -180,6 +210,10 @@ _TOL = 1e-9
 PHI_MIN = 0.05
 #: Distance to the spot below which the mover's desired speed is the braking envelope, m.
 APPROACH = 0.2
+#: A transition whose progress (the movers' distance left, the queue) gains less than
+#: ``STALL_GAIN`` m in ``STALL_TIME`` s ends as ``"trapped"`` (the mission pauses instead).
+STALL_TIME = 5.0
+STALL_GAIN = 0.05
 
 
 # ---------------------------------------------------------------------------------------
@@ -491,6 +525,43 @@ class _Progress(Monitor):
     ) -> tuple[Any, tuple[str, ...], str]:
         blocked = "; ".join(f"robot {k}: {why}" for k, why in self.ctrl.blocked.items())
         return None, (), f"no waiting robot can reposition on the move (Sec. 3.6): {blocked}"
+
+
+class _Stall(Monitor):
+    """Fatal when the transition stalls (kind ``trapped``): value 0, or -1 when the
+    progress measure (``TransitionController.progress``) has not fallen by
+    ``STALL_GAIN`` within the last ``STALL_TIME`` s (a trapped mover, or an object held
+    by the failed robots and obstacles about it)."""
+
+    name = "progress"
+    kind = "trapped"  # FAILURE_KINDS: a stall, the mission then pauses
+
+    def __init__(self, ctrl: TransitionController) -> None:
+        super().__init__(0.0, fatal=True, tol=0.5)
+        self.ctrl = ctrl
+        self.best = math.inf
+        self.k_best = 0
+        self.k = 0
+        self.window = max(1, round(STALL_TIME / ctrl.dt))
+
+    def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
+        self.k += 1
+        p = self.ctrl.progress()
+        if p < self.best - STALL_GAIN:
+            self.best, self.k_best = p, self.k
+        return -1.0 if self.k - self.k_best > self.window else 0.0
+
+    def explain(
+        self, positions: FloatArray, centroid: FloatArray, t: float | None = None
+    ) -> tuple[Any, tuple[str, ...], str]:
+        m = self.ctrl.src.mover
+        who = "" if m is None else f" (robot {self.ctrl.robot_ids[m]} repositioning)"
+        return (
+            None,
+            (),
+            f"the on-the-move transition stalled: under {STALL_GAIN} m of progress in "
+            f"{STALL_TIME} s{who}",
+        )
 
 
 class _PairClearance(Monitor):
@@ -856,6 +927,13 @@ class TransitionController:
         return self.a_b_move if self.a_b_move is not None else self._rates(1.0, False)[0]
 
     # -- sim.Controller ---------------------------------------------------------------------
+    def progress(self) -> float:
+        """What is left: the pending survivors' and the mover's distances to their spots, m."""
+        rows = list(self.pending) + ([] if self.src.mover is None else [self.src.mover])
+        if not rows:
+            return 0.0
+        return float(np.linalg.norm(self.src.rel[rows] - self.spots[rows], axis=1).sum())
+
     def point(self, state: State) -> FloatArray:
         m = self.src.mover
         if m is None and not self.pending:
@@ -1449,6 +1527,7 @@ def transition(
         Boundary(polygon, range(n), survivors),
         Balance(np.zeros((0, 2)), range(n), survivors),
         _Progress(ctrl),
+        _Stall(ctrl),
     ]
     # the time limit of the pause's moves is motion.max_time per robot: the same budget
     # here, motion.max_time per survivor that has to move (at least one)
