@@ -219,3 +219,88 @@ def test_transition_bad_input_names_the_argument() -> None:
     for args, match in cases:
         with pytest.raises(InvalidInputError, match=match):
             transition(poly, *args, dynamics=DynamicsParams())
+
+
+def test_braking_rows_on_the_scaled_mover_block_are_kept() -> None:
+    """A row on (v, u / kappa) has block norms up to 1 and kappa: its h can fall by (1 + kappa)
+    step-and-braking paths, so the braking rows must keep it up to that (a fixed factor 2
+    pruned rows that the mover then broke: campaign seed 2026 mid-leg mission 60)."""
+    from mrs_convex.barriers import Braking, BrakingBarrier
+    from mrs_convex.onthemove import _Linear
+
+    kappa, a_b, dt = 3.0, 0.7, 0.004
+    v_prev = np.array([[0.0, 0.0], [0.5, 0.0]])  # the object at rest, u / kappa = 0.5 m/s
+    model = Braking(v_prev, a_b, dt * 1.2, dt, 14.0)
+    g = np.array([[-1.0, 0.0]])  # the mover heads at the carrier
+    h = np.array([2.5 * model.h_cap])  # above 2 h_cap, below kappa h_cap
+    row = _Linear(h, np.hstack([np.zeros_like(g), kappa * g]), ["mover clear of carrier 0"])
+    assert row.box_factor >= kappa
+    rows = BrakingBarrier(row, model).qp_rows(4, 0.0, 0.0)
+    assert rows.count == 1
+    # the relative braking path kappa |u/kappa|^2 / (2 a_b) exceeds h: the row must bind
+    # at the current command (x = v_prev) and reject it
+    x = v_prev.ravel()
+    assert float(rows.A[0] @ x) < float(rows.b[0])
+
+
+def test_brake_room_is_the_straight_path_to_first_contact() -> None:
+    from mrs_convex.onthemove import brake_path, brake_room
+
+    pts = np.array([[0.0, 0.0], [0.0, 1.0]])
+    obs = np.array([[2.0, 0.1], [5.0, 1.0], [-3.0, 0.0]])
+    room = brake_room(pts, obs, np.array([1.0, 0.0]), 0.3)
+    assert room is not None
+    # point 0 meets obstacle 0 where |(x, 0) - (2, 0.1)| = 0.3
+    assert room[1:] == (0, 0)
+    assert room[0] == pytest.approx(2.0 - np.sqrt(0.3**2 - 0.1**2))
+    assert brake_room(pts, obs, np.array([0.0, -1.0]), 0.3) is None  # nothing below
+    assert brake_room(pts, np.array([[0.1, 0.0]]), np.zeros(2), 0.3)[0] == 0.0  # inside
+    assert brake_path(2.0, 1.0, 0.01) == pytest.approx(0.02 + 2.0)
+
+
+@pytest.mark.parametrize("index", [59, 60])
+def test_campaign_collisions_on_the_move_are_gone(index: int) -> None:
+    """Campaign seed 2026, mid-leg, missions 59 and 60 collided on the move on main
+    (robot 9 with obstacle A at 0.2997 m: a move started at a lower braking rate than the
+    fault's state allowed; robots 1 and 2 at 0.2995 m: the rates changed inside a move and
+    the mover's rows were pruned): every margin of the transition is now >= 0 and no step
+    is over a limit."""
+    from mrs_convex import campaign as cp
+    from mrs_convex.scenario import Scenario, run_scenario
+
+    spec = cp.generate_mid_leg_mission(2026, index)
+    spec["scenario"].setdefault("mission", {})["reconfigure"] = "on_the_move"
+    res = run_scenario(Scenario.from_dict(spec["scenario"]), safety=True, dynamics=True).result
+    m = cp.mission_metrics(res)
+    assert m["collision_steps"] == 0 and m["outside_steps"] == 0
+    assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
+    assert m["min_clearance"] >= -1e-9
+    for st in res.stages_of("transition"):
+        for name, arr in st.result.margin_arrays().items():
+            assert float(np.min(arr)) >= -1e-9, name
+
+
+def test_a_stalled_transition_pauses_and_the_mission_succeeds() -> None:
+    """Campaign seed 2026, mid-leg, mission 4: failed robot 2 stays among the carriers
+    (the object cannot move without one hitting it) and 0.25 m from robot 3's new spot;
+    on main the transition ran into max_time (50 s). It now stalls (kind 'trapped'), the
+    object brakes to rest and the survivors finish under the still object."""
+    from mrs_convex import campaign as cp
+    from mrs_convex.onthemove import STALL_TIME
+    from mrs_convex.scenario import Scenario, run_scenario
+
+    spec = cp.generate_mid_leg_mission(2026, 4)
+    spec["scenario"].setdefault("mission", {})["reconfigure"] = "on_the_move"
+    res = run_scenario(Scenario.from_dict(spec["scenario"]), safety=True, dynamics=True).result
+    assert res.success, res.failure
+    kinds = [s.kind for s in res.stages]
+    i = kinds.index("transition")
+    assert "reconfiguration" in kinds[i + 1 :]
+    tr = res.stages[i].result
+    assert tr.failure_record.kind == "trapped"
+    assert tr.t[-1] - tr.t[0] < 25.0 and STALL_TIME <= tr.t[-1] - tr.t[0]
+    ev = [e for e in res.events if e.kind == "pause_fallback"]
+    assert ev and "stalled" in ev[-1].detail["reason"]
+    m = cp.mission_metrics(res)
+    assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
+    assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
