@@ -953,6 +953,7 @@ class _MissionRun:
             brake_room,
             can_hold,
             start_rate,
+            sweep_conflict,
             zmp_radius,
         )
 
@@ -961,12 +962,18 @@ class _MissionRun:
         rel = team.q[[team.ids.index(k) for k in survivors]] - team.polygon.centroid
         frel = team.q[[team.ids.index(k) for k in newly]] - team.polygon.centroid
         radius = zmp_radius(dyn) + dyn.zmp_margin
-        # the transition's first steps brake at its start rate (a move starts only when
-        # straight braking at its own rate clears, onthemove._brakes_in_time): straight
-        # braking from the fault must stay clear of every world-fixed obstacle, the failed
-        # robots included (the filter's clearance). This replaces the sweep test of the
-        # failed robots at a quarter of the drive's inradius (the slowest rate a move
-        # could have had, when moves started whatever their rate).
+        # the object's slowest braking on the move: a quarter of the drive's inradius.
+        # Not needed for safety any more (a move starts only when straight braking at its
+        # rate clears, onthemove._brakes_in_time), but a survivor in a failed robot's
+        # sweep predicts a transition that stalls: without this test (campaign seed 2026
+        # mid-leg, 23 missions) more transitions ran and the time on the move was 0.985 x
+        # pause instead of 0.93 x (mission 2: 14.48 s instead of the pause's 11.96 s).
+        a_slow = 0.25 * dyn.drive_accel * math.cos(math.pi / dyn.polygon_sides)
+        rho = float(self.on_the_move.keywords["reposition"].rho_c) + 0.05  # type: ignore[union-attr]
+        conflict = sweep_conflict(rel, frel, self.velocity, rho, a_slow, survivors)
+        # the transition's first steps brake at its start rate: straight braking from the
+        # fault must stay clear of every world-fixed obstacle and failed robot (the
+        # filter's clearance)
         kw = self.on_the_move.keywords  # type: ignore[union-attr]
         motion, safety = kw["motion"], kw["safety"]
         keep = float(safety.clearance if safety.clearance is not None else kw["reposition"].rho_c)
@@ -981,6 +988,11 @@ class _MissionRun:
             reason = (
                 f"the survivors alone do not hold the ZMP disc (radius {radius:.3f} m) about "
                 f"the centroid without robots {newly}"
+            )
+        elif conflict is not None:
+            reason = (
+                f"robot {conflict[0]} lies in the sweep of failed robot {newly[conflict[1]]} "
+                "within the braking distance: it would collide on the move"
             )
         elif room is not None and brake_path(sp, a0, motion.dt, r) > room[0]:
             reason = (

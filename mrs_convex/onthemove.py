@@ -126,9 +126,13 @@ transport leg then continues with the object's velocity (``transport(..., v0=)``
 A queue in which no waiting robot may move fails with kind ``"queue_stuck"``.
 
 The mission (``run_mission``) falls back to the pause when the survivors alone do not
-hold the ZMP disc of radius rho_z + delta, or when straight braking at the transition's
-start rate (:func:`start_rate`) from the fault would not clear a world-fixed obstacle or
-failed robot.
+hold the ZMP disc of radius rho_z + delta, when a survivor lies in a failed robot's sweep
+within the braking distance at a quarter of the drive's inradius (not for safety any
+more; such transitions stall), or when straight braking at the transition's start rate
+(:func:`start_rate`) from the fault would not clear a world-fixed obstacle or failed
+robot. A transition that stalls (under ``STALL_GAIN`` of progress in ``STALL_TIME``, not
+counting waits for the object to slow down) ends with kind ``"trapped"``; the mission
+then brakes to rest and repositions the survivors under the still object.
 
 What is not done: several movers at once, the temporary targets of Sec. 3.4 for a
 trapped mover (a mover trapped in an IAPF local minimum runs into ``motion.max_time``),
@@ -547,7 +551,9 @@ class _Stall(Monitor):
     def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
         self.k += 1
         p = self.ctrl.progress()
-        if p < self.best - STALL_GAIN:
+        if self.ctrl._slow is not None:  # a move waits for the object to slow: no stall
+            self.best, self.k_best = p, self.k
+        elif p < self.best - STALL_GAIN:
             self.best, self.k_best = p, self.k
         return -1.0 if self.k - self.k_best > self.window else 0.0
 
