@@ -130,6 +130,9 @@ class Barrier(RowFamily):
 
     #: Rows with ``h >= box_factor * h_max`` are implied by the speed box.
     box_factor: ClassVar[float] = 1.0
+    #: Whether :class:`BrakingBarrier` may use the direction-aware bound of the braking
+    #: path's cost (``False``: the plain linear bound only; see BrakingBarrier).
+    direction_aware: ClassVar[bool] = True
 
     @abc.abstractmethod
     def compute_barrier(self) -> FloatArray:
@@ -682,6 +685,8 @@ class BrakingBarrier(RowFamily):
         jv = np.einsum("rik,ik->ri", Jb, m.v_prev)  # J_i v_i, (k, n)
         p_const = (m.speed + m.r)[None, :] * np.maximum(w * m.r - jv, 0.0)
         use_p = p_const <= w * m.lin_at_brake[None, :]
+        if not base.direction_aware:  # the plain form only (Barrier.direction_aware)
+            use_p[:] = False
         coef = np.where(use_p, 0.0, w * m.gain)
         A = (Jb - coef[:, :, None] * m.v_prev[None]).reshape(keep.size, nv)
         const = np.where(use_p, p_const / (2.0 * m.a_brake * m.dt), w * m.const[None, :])

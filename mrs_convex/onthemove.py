@@ -79,8 +79,22 @@ its brake fallback):
   rows in the object's frame).
 
 * the mover inside its load box ((0, kappa I) rows);
+* per block an acceleration polygon of radius ``RATE_CAP`` a_b (1.4 a_b; the friction
+  polygon's radius is the smaller of the two): the braking rows are recursively feasible
+  only if no block changes by more than sqrt(2) a_b dt in a step (the slack of their
+  linearisation, :class:`~mrs_convex.barriers.BrakingBarrier`); the relative block could
+  otherwise change by (a_drive + R_obj) dt, and the braking command then broke the next
+  step's rows (status ``"brake"``, which also stops the object);
 * at the step a mover hands off (it carries from then on): its drive polygon about its
   last world velocity v + u on the object's next velocity.
+
+The transition's barrier rows are *not* direction-aware (``_Linear.direction_aware``):
+they charge the whole braking path whatever the direction of motion. The direction-aware
+form bounds the path's cost on the step's velocity disc by a constant whose slack is
+first order in the step (about r |v| / a_b, millimetres against rows divided by dt), so
+the braking command missed the next step's row and the QP fell to ``"brake"`` for a
+third of the steps of the paper_repro variant (the object stopping each time); the
+plain form has second-order slack and keeps the brake command feasible.
 
 The friction, drive and ZMP limits are lowered by the QP's verification slack
 (``verify_tol / dt``: a verified answer may miss a facet by ``verify_tol``).
@@ -209,9 +223,14 @@ LOAD_BOX = 0.15
 #: Half-size of the boxes along the straight move that give the move's load bound, m
 #: (larger than ``LOAD_BOX``: the boxes the mover enters off the line then keep it).
 PATH_BOX = 0.25
+#: Room a renewed load box leaves beyond the mover's braking path, m.
+BOX_MARGIN = 0.02
 _TOL = 1e-9
 #: The smallest load bound phi a move may start or go on with (below: queue_stuck).
 PHI_MIN = 0.05
+#: The acceleration polygons' radius over a_b (< sqrt(2): the braking rows' recursive
+#: feasibility, :class:`~mrs_convex.barriers.BrakingBarrier`).
+RATE_CAP = 1.4
 #: Distance to the spot below which the mover's desired speed is the braking envelope, m.
 APPROACH = 0.2
 #: A transition whose progress (the movers' distance left, the queue) gains less than
@@ -418,6 +437,8 @@ class _Linear(Barrier):
     """
 
     kind = "on-the-move"
+    #: the plain braking bound only (module docstring, "Rows")
+    direction_aware = False
 
     def __init__(self, h: FloatArray, jac: FloatArray, labels: Sequence[str]) -> None:
         self.h = h
@@ -739,6 +760,15 @@ class TransitionController:
         self._bound_cache[key] = (phi, box)
         return phi, box
 
+    def _box_need(self, su: float) -> float:
+        """How far the mover (relative speed ``su``) may go before it stops, plus 2 cm, m:
+        a step and its relative braking path at kappa a_b."""
+        return (
+            self.dt * (su + (self.dyn.drive_accel + self.dyn.friction_accel) * self.dt)
+            + su * su / (2.0 * self.kappa * self._a_b())
+            + 0.02
+        )
+
     def _next_box(self, m: int) -> None:
         """The mover nears its box's face: a new box about it, if the move's rates hold.
 
@@ -749,10 +779,14 @@ class TransitionController:
         is never broken); the mover is then ``held``: once it is at rest relative to the
         object it carries again and waits in the queue to start afresh.
         """
-        p, u = self.src.rel[m], self.src.u
-        su = float(np.linalg.norm(u))
-        ahead = 0.5 * LOAD_BOX * u / su if su > 1e-9 else np.zeros(2)
-        phi, box = self._box_bound(m, p + ahead)
+        p, su = self.src.rel[m], float(np.linalg.norm(self.src.u))
+        # The new box must hold the mover's braking path (the one the last accepted
+        # step certified: a step and su^2 / (2 kappa a_b)) in every direction, as its
+        # face rows charge it whatever the direction of motion (the rows are not
+        # direction-aware, _Linear): centred on the mover, half-size >= that path
+        # plus BOX_MARGIN. (A box that missed it would break that promise at once.)
+        half = max(LOAD_BOX, self._box_need(su) + BOX_MARGIN)
+        phi, box = self._box_bound(m, p, half)
         if phi >= self.phi - 1e-12:
             self._box = box
             return
@@ -917,12 +951,7 @@ class TransitionController:
                 p = self.src.rel[m]
                 # renewed before its face binds: within a step and the relative braking
                 # path (at kappa a_b) of a face, plus 2 cm
-                su = float(np.linalg.norm(self.src.u))
-                step = (
-                    self.dt * (su + (self.dyn.drive_accel + self.dyn.friction_accel) * self.dt)
-                    + su * su / (2.0 * self.kappa * self._a_b())
-                    + 0.02
-                )
+                step = self._box_need(float(np.linalg.norm(self.src.u)))
                 if np.any(p - step < lo) or np.any(p + step > hi):
                     self._next_box(m)
         if self.src.mover is None and self.pending and not self.stuck:
@@ -1032,7 +1061,6 @@ class TransitionController:
         carriers = [i for i in range(n) if i != m]
         sides = dyn.polygon_sides
         r_obj, r_drv = self._limits(self.phi)  # lowered by the verification slack
-        obj_poly = AccelerationPolygon(src.v[None, :], r_obj, sides, dt, "friction")
         drv = AccelerationPolygon((src.v + src.u)[None, :], r_drv, sides, dt, "drive")
         hull, bal = self._hull_rows()
         zmp = None if hull is None else self._zmp(hull)
@@ -1053,13 +1081,6 @@ class TransitionController:
         # one rate a_b, so u brakes at kappa a_b, and the mover's world braking
         # a_b + kappa a_b stays within its drive inradius.
         v_prev = np.concatenate([src.v, src.u / kappa])
-        limits: list[Any] = [_Given(obj_poly.qp_rows(4, 0.0, 0.0), sides)]
-        drows = drv.qp_rows(2, 0.0, 0.0)
-        limits.append(
-            _Given(
-                Rows(np.hstack([drows.A, kappa * drows.A]), drows.b, drows.h, drows.label), sides
-            )
-        )
         handoff = self._handoff
         self._handoff = None
         if handoff is not None:
@@ -1067,6 +1088,28 @@ class TransitionController:
             # braking a_b + |u| / dt <= 2 a_b stays within the drive
             a_b = min(a_b, self._handoff_rate)
             self.a_b_now = a_b
+        # Recursive feasibility of the braking rows (BrakingBarrier) needs every block's
+        # change in one step within r = dt R with R <= sqrt(2) a_b: the braking command
+        # then satisfies the next step's rows (eps = (r^2 - (a_b dt)^2) / (2 a_b) <=
+        # a_b dt^2 / 2). The relative block may change by dt (a_drive + R_obj) / kappa,
+        # far above that, so both blocks get an acceleration polygon of radius
+        # RATE_CAP a_b (its inradius RATE_CAP cos(pi/N) a_b >= a_b keeps braking allowed).
+        rate = RATE_CAP * a_b
+        obj_poly = AccelerationPolygon(src.v[None, :], min(r_obj, rate), sides, dt, "friction")
+        rel_poly = AccelerationPolygon(
+            (src.u / kappa)[None, :], rate, sides, dt, "relative (scaled)"
+        )
+        limits: list[Any] = [
+            _Given(obj_poly.qp_rows(4, 0.0, 0.0), sides),
+            _Given(_pad(rel_poly.qp_rows(2, 0.0, 0.0), 1)),
+        ]
+        drows = drv.qp_rows(2, 0.0, 0.0)
+        limits.append(
+            _Given(
+                Rows(np.hstack([drows.A, kappa * drows.A]), drows.b, drows.h, drows.label), sides
+            )
+        )
+        if handoff is not None:
             # the mover that just finished carries from now on: its world velocity goes
             # from v + u to the object's next velocity, within its drive
             hrows = AccelerationPolygon(
@@ -1144,8 +1187,8 @@ class TransitionController:
                 )
         x_nom = np.asarray(nominal, dtype=float).copy()
         x_nom[2:] /= kappa
-        # per step |v' - v| <= dt R_obj, |u' - u| <= dt (a_drive + R_obj)
-        a_lim = max(r_obj, (dyn.drive_accel + r_obj) / kappa)
+        # per step |v' - v| and |u' - u| / kappa <= dt RATE_CAP a_b (the two polygons)
+        a_lim = rate
         res = safety._run_dynamic(
             x_nom, v_prev, limits, barriers, a_lim, a_b, None, (clear, boundary, bal),
             t_start, (4,),
