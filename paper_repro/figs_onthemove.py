@@ -30,7 +30,8 @@ layer keeps, boundary, balance; on the move also each transition's friction, ZMP
 drive reserves); the Fig. 5.1 survivors' hull misses c_o and its on-the-move run falls
 back to the pause run (or, should it ever run a transition, is faster than the pause); in
 the variant every fault runs a transition, the object's speed stays above ``STOPPED``
-from the fault to the end of the transition, and the mission takes less time on the move
+from the fault to the end of the transition (except within ``goal_tol`` of the waypoint,
+where the leg brings it to rest), and the mission takes less time on the move
 than paused.
 """
 
@@ -113,10 +114,21 @@ def _fallbacks(mission: Any) -> list[Any]:
     return [e for e in mission.events if e.kind == "pause_fallback"]
 
 
-def _min_speed_in(t: np.ndarray, v: np.ndarray, t0: float, t1: float) -> float:
-    """The smallest speed over the steps that lie in [t0, t1] (samples at both ends)."""
-    sel = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
-    return float(np.min(v[sel])) if np.any(sel) else math.nan
+def _min_speed_off_goal(tr: Any) -> tuple[float, float]:
+    """The smallest speed of the object in transition ``tr`` away from its waypoint.
+
+    The speed of step k is |c_{k+1} - c_k| / dt; steps that start within the motion's
+    ``goal_tol`` of the waypoint (where the leg brings the object to rest) are left out.
+    Returns (that speed in m/s, or inf if no step is left, and ``goal_tol`` in m).
+    """
+    t = np.asarray(tr.t, dtype=float)
+    c = np.asarray(tr.centroid, dtype=float)
+    tol = float(tr.params["motion"]["goal_tol"])
+    if t.size < 2:
+        return math.inf, tol
+    v = np.linalg.norm(np.diff(c, axis=0), axis=1) / np.diff(t)
+    away = np.linalg.norm(c[:-1] - tr.real_goal, axis=1) > tol
+    return (float(v[away].min()) if away.any() else math.inf), tol
 
 
 def _margins(run: Any) -> dict[str, float]:
@@ -440,12 +452,14 @@ def fig_5_1_onthemove(ctx: Context) -> FigureResult:
         f"{len(var_tr)} transition(s) for {n_faults} fault(s), {len(var_fb)} fallback(s)"
         + (f": {var_fb[0].detail.get('reason')}" if var_fb else ""),
     )
-    t, v = _speed(vm)
-    lows = [(s.t0, s.t1, _min_speed_in(t, v, s.t0, s.t1)) for s in var_tr]
+    lows = [(s.t0, s.t1, *_min_speed_off_goal(s.result)) for s in var_tr]
     checks.add(
         "variant_object_never_stops_from_a_fault_to_the_end_of_its_transition",
-        bool(lows) and all(lo > STOPPED for _, _, lo in lows),
-        "; ".join(f"{a:.2f}-{b:.2f} s: min |v| {lo:.3f} m/s" for a, b, lo in lows)
+        bool(lows) and all(lo > STOPPED for _, _, lo, _ in lows),
+        "; ".join(
+            f"{a:.2f}-{b:.2f} s: min |v| {lo:.3f} m/s farther than {tol} m from the waypoint"
+            for a, b, lo, tol in lows
+        )
         or "no transition",
     )
     checks.add(
