@@ -219,7 +219,7 @@ FloatArray = NDArray[np.float64]
 #: Sides of the K-gons that enclose the ZMP disc (load bound and balance cones).
 ZMP_SIDES = 8
 #: Half-size of the box about the mover in which the load bound holds, m.
-LOAD_BOX = 0.15
+LOAD_BOX = 0.25
 #: Half-size of the boxes along the straight move that give the move's load bound, m
 #: (larger than ``LOAD_BOX``: the boxes the mover enters off the line then keep it).
 PATH_BOX = 0.25
