@@ -1003,7 +1003,9 @@ class TransitionController:
             # drive leaves beside the object's acceleration
             a_rel = 0.5 * max(self.a_drive_in - self._a_b(), self._a_b())  # half of kappa a_b
             d_m = float(np.linalg.norm(self.spots[m] - p))
-            cap_m = math.sqrt(2.0 * a_rel * d_m)
+            # (and no overshoot within one step: d_m / dt, else it chatters about the spot
+            # faster than the done test's a_b dt when a_b is small)
+            cap_m = min(math.sqrt(2.0 * a_rel * d_m), d_m / self.dt)
             su = float(np.linalg.norm(u_rel))
             if su > cap_m:
                 u_rel = u_rel * (cap_m / su)
