@@ -167,6 +167,7 @@ from numpy.typing import NDArray
 from .assignment import assign_targets
 from .balance import support_margin
 from .barriers import AccelerationPolygon, Barrier, RowFamily, Rows, ZmpLimit, polygon_directions
+from .carry import acceleration_bound
 from .events import Event, Failure
 from .exceptions import InvalidInputError
 from .geometry import (
@@ -231,6 +232,9 @@ PHI_MIN = 0.05
 #: The acceleration polygons' radius over a_b (< sqrt(2): the braking rows' recursive
 #: feasibility, :class:`~mrs_convex.barriers.BrakingBarrier`).
 RATE_CAP = 1.4
+#: The load model of the yaw-moment bound (carry.carry_bound): "compliant" or "worst"
+#: (the worst case is 0 in most formations: a lone carrier opposite the mover).
+CARRY_LOADS = "compliant"
 #: Distance to the spot below which the mover's desired speed is the braking envelope, m.
 APPROACH = 0.2
 #: A transition whose progress (the movers' distance left, the queue) gains less than
@@ -729,11 +733,17 @@ class TransitionController:
     def _box_bound(
         self, row: int, centre: FloatArray, half: float = LOAD_BOX
     ) -> tuple[float, tuple[FloatArray, FloatArray]]:
-        """phi = 1 - lambda* for ``row`` kept in the box of half-size ``half`` about
-        ``centre`` (relative), and that box."""
+        """phi for ``row`` kept in the box of half-size ``half`` about ``centre``
+        (relative): 1 - lambda* lowered by the yaw moment (carry.acceleration_bound),
+        and that box."""
         lo, hi = centre - half, centre + half
-        lam = mover_load_bound(self._others(row), [(lo, hi)], self.rho_z)
-        return 1.0 - lam, (lo, hi)
+        others = self._others(row)
+        lam = mover_load_bound(others, [(lo, hi)], self.rho_z)
+        # the carriers' friction must also make no yaw moment (carry.acceleration_bound)
+        phi = acceleration_bound(
+            others, [(lo, hi)], self.rho_z, CARRY_LOADS, self.dyn.polygon_sides, 1.0 - lam
+        )
+        return phi, (lo, hi)
 
     def _bound(self, row: int) -> tuple[float, tuple[FloatArray, FloatArray]]:
         """phi for a move of ``row`` to its spot and the first box the mover is kept in.
