@@ -47,8 +47,20 @@ The model
   .. math:: \|a\| \le \eta\, \mu\, g\, \phi, \qquad \phi = 1 - \lambda^*,
 
   (with f_i = m a n_i / sum_C n the friction each carrier needs is within its cone).
-  The yaw moment of the friction forces is not part of the bound (the MuJoCo replay
-  measures the yaw).
+* **No yaw.** With the mover frictionless the carriers' friction must also make no yaw
+  moment about the centre of mass, sum_C p_i x f_i = 0 (two carriers on one side of
+  c_o cannot: the object turns; issue 16's MuJoCo missions 30, 47, 63). Each box's phi
+  is therefore :func:`carry.acceleration_bound`: the largest share r such that the
+  filter's friction polygon of radius eta mu g r lies in the accelerations whose
+  friction forces exist in the cones mu n_i m g with that zero moment (the radial
+  capacity by duality, a 2-D convex problem per load distribution), over the
+  carriers' *compliant* loads (equal vertical springs under a rigid object: the loads
+  of a plane, ``CARRY_LOADS``) for the ZMP in the disc of radius rho_z phi (its fixed
+  point) and the mover at its box's corners, capped by 1 - lambda*. The worst case
+  over every statically admissible load distribution (``carry.carry_bound(...,
+  "worst")``) is 0 whenever one carrier and the mover could hold the object alone, i.e.
+  in most formations; the compliant model is what MuJoCo's contacts do (module
+  :mod:`mrs_convex.carry` for the derivation and what it assumes).
 * **Balance (ZMP) with a moving support.** Every ZMP the object can have lies within
   rho_z phi of c_o; the mover is kept where the disc of radius
   r_d = rho_z phi + delta (delta = ``DynamicsParams.zmp_margin``) stays inside the hull
@@ -150,7 +162,9 @@ then brakes to rest and repositions the survivors under the still object.
 
 What is not done: several movers at once, the temporary targets of Sec. 3.4 for a
 trapped mover (a mover trapped in an IAPF local minimum runs into ``motion.max_time``),
-the kinematic model (on the move needs ``dynamics``).
+the kinematic model (on the move needs ``dynamics``); the yaw bound assumes compliant
+(equal-spring) loads and samples the mover's box at its corners (not the worst case over
+static indeterminacy: robots of unequal heights or stiffness load the supports otherwise).
 """
 
 from __future__ import annotations
