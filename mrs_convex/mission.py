@@ -945,7 +945,9 @@ class _MissionRun:
         """The on-the-move transition (:mod:`.onthemove`); ``False``: refused (pause).
 
         A transition that stalls (kind ``trapped``: no progress in
-        ``onthemove.STALL_TIME``) brakes to rest and the survivors finish under the still
+        ``onthemove.STALL_TIME``) or whose queue is stuck (kind ``queue_stuck``: no waiting
+        survivor may move on the move, e.g. it would carry almost all the load; every
+        survivor then carries) brakes to rest and the survivors finish under the still
         object, as the pause does (event ``pause_fallback``).
         """
         from .onthemove import (
@@ -1034,14 +1036,15 @@ class _MissionRun:
         team.t = t1
         self.velocity = np.array(res.final_velocity, dtype=float)
         rec = res.failure_record
-        if not res.success and rec is not None and rec.kind == "trapped":
+        if not res.success and rec is not None and rec.kind in ("trapped", "queue_stuck"):
+            what = "stalled" if rec.kind == "trapped" else "could not go on"
             self.events.append(
                 Event(
                     "pause_fallback",
                     "mrs",
                     team.t,
                     by=tuple(f"robot {k}" for k in newly),
-                    detail={"reason": f"the transition stalled: {res.failure}", "where": where},
+                    detail={"reason": f"the transition {what}: {res.failure}", "where": where},
                 )
             )
             why = self._brake_to_rest(heading)

@@ -149,7 +149,8 @@ stuck). A mover is done when it is within
 carries (its velocity becomes the object's: a change of at most a_b dt, like the
 kernel's final stop). The transition ends when every survivor is on its spot; the
 transport leg then continues with the object's velocity (``transport(..., v0=)``).
-A queue in which no waiting robot may move fails with kind ``"queue_stuck"``.
+A queue in which no waiting robot may move ends the transition with kind ``"queue_stuck"``;
+the mission then brakes and finishes under the still object (``pause_fallback``).
 
 The mission (``run_mission``) falls back to the pause when the survivors alone do not
 hold the ZMP disc of radius rho_z + delta, when a survivor lies in a failed robot's sweep

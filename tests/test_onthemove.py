@@ -304,3 +304,26 @@ def test_a_stalled_transition_pauses_and_the_mission_succeeds() -> None:
     m = cp.mission_metrics(res)
     assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
     assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
+
+
+def test_a_stuck_queue_pauses_and_the_mission_succeeds() -> None:
+    """Campaign seed 2026, mid-leg, mission 63: with the yaw bound (mrs_convex.carry) every
+    waiting survivor would carry almost all the load (phi < PHI_MIN), so the transition's
+    queue is stuck (it failed the mission with kind 'queue_stuck'). The object now brakes
+    to rest and the survivors finish under the still object, as for a stall."""
+    from mrs_convex import campaign as cp
+    from mrs_convex.scenario import Scenario, run_scenario
+
+    spec = cp.generate_mid_leg_mission(2026, 63)
+    spec["scenario"].setdefault("mission", {})["reconfigure"] = "on_the_move"
+    res = run_scenario(Scenario.from_dict(spec["scenario"]), safety=True, dynamics=True).result
+    assert res.success, res.failure
+    kinds = [s.kind for s in res.stages]
+    i = kinds.index("transition")
+    assert res.stages[i].result.failure_record.kind == "queue_stuck"
+    assert "reconfiguration" in kinds[i + 1 :]
+    ev = [e for e in res.events if e.kind == "pause_fallback"]
+    assert ev and "could not go on" in ev[-1].detail["reason"]
+    m = cp.mission_metrics(res)
+    assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
+    assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
