@@ -1078,7 +1078,8 @@ class _MissionRun:
                 team.t,
                 None,
                 (),
-                f"reconfiguration at {where} (after the transition stalled) is infeasible: {exc}",
+                f"reconfiguration at {where} (after the transition fell back to the pause) "
+                f"is infeasible: {exc}",
                 stage=f"reconfiguration at {where}",
             )
         t1 = _end_time(res, team.t)
