@@ -56,6 +56,7 @@ from .params import (
 from .util import check_obstacles, check_type, finite_or_none, obstacle_dict
 
 if TYPE_CHECKING:
+    from .reposition import ReconfigurationResult
     from .transport import TransportResult
 
 __all__ = [
@@ -926,6 +927,19 @@ class _MissionRun:
                 f"reconfiguration at {where} is infeasible: {exc}",
                 stage=f"reconfiguration at {where}",
             )
+        return self._record_reconfiguration(res, leg, where, survivors, newly)
+
+    def _record_reconfiguration(
+        self,
+        res: ReconfigurationResult,
+        leg: int,
+        where: str,
+        survivors: list[int],
+        newly: Sequence[int] = (),
+    ) -> Failure | None:
+        """Append a reconfiguration's stage, events and margins; the robots ``newly``
+        failed become obstacles and the survivors stand where it left them."""
+        team = self.team
         t1 = _end_time(res, team.t)
         self.stages.append(
             MissionStage("reconfiguration", leg, team.t, t1, res, tuple(team.ids), where)
@@ -1082,17 +1096,7 @@ class _MissionRun:
                 f"is infeasible: {exc}",
                 stage=f"reconfiguration at {where}",
             )
-        t1 = _end_time(res, team.t)
-        self.stages.append(
-            MissionStage("reconfiguration", leg, team.t, t1, res, tuple(team.ids), where)
-        )
-        self.events.extend(res.events)
-        self.margins.update(res)
-        team.keep(survivors, _survivor_positions(res, team.ids, survivors))
-        team.t = t1
-        if not res.success:
-            return _reconfiguration_failed(res, where, t1)
-        return None
+        return self._record_reconfiguration(res, leg, where, survivors)
 
     def _record_leg(self, team: _Team, leg: int, tr: TransportResult) -> float:
         """Append a transport leg's stage, events and margins; move the team to its end."""
