@@ -37,12 +37,13 @@ The model
 
   where Z is the regular K-gon circumscribing the disc of radius rho_z = h eta mu
   about c_o (every ZMP the limit below allows: |a| <= eta mu g) and B_j a box of
-  half-size ``LOAD_BOX`` ahead of the mover (rows keep it inside, so the bound holds for
-  every position it reaches; the box is renewed ahead of it as it nears a face, see the
-  rates below). With y_j = n_j p_j the constraint p_j in B_j is linear
-  (lo n_j <= y_j <= hi n_j), so lambda* is a small LP (``scipy.optimize.linprog``,
-  :func:`mover_load_bound`). The carriers then hold at least (1 - lambda*) m g, their
-  friction at most mu (1 - lambda*) m g, and the object cannot slip on them if
+  half-size ``LOAD_BOX`` (the first one ahead of the mover; rows keep it inside, so the
+  bound holds for every position it reaches; as it nears a face the box is renewed,
+  centred on it and at least as large as its braking path, see the rates below). With
+  y_j = n_j p_j the constraint p_j in B_j is linear (lo n_j <= y_j <= hi n_j), so
+  lambda* is a small LP (``scipy.optimize.linprog``, :func:`mover_load_bound`). The
+  carriers then hold at least (1 - lambda*) m g, their friction at most
+  mu (1 - lambda*) m g, and the object cannot slip on them if
 
   .. math:: \|a\| \le \eta\, \mu\, g\, \phi, \qquad \phi = 1 - \lambda^*,
 
