@@ -1020,7 +1020,7 @@ class TransitionController:
         if sp > cap:
             v_nom = v_nom * (cap / sp)
         u_rel = np.zeros(2)
-        if m is not None:
+        if m is not None and not self.held:
             p = self.src.rel[m]
             obs = np.vstack([self._others(m), self.world_obs - c])
             rf = robot_forces(p, self.spots[m], self.polygon, obs, self.riapf, np.zeros(2))
