@@ -1007,8 +1007,10 @@ class TransitionController:
         self.k += 1
         c = self.src.c
         m = self.src.mover
-        carriers = [i for i in range(len(self.robot_ids)) if i != m]
-        qc = c + self.src.rel[carriers]
+        # every survivor is displaced by the object's motion, the mover too (its world
+        # velocity is v + u): Eq. 4.2 repels all of them, so the object steers the mover
+        # around a world-fixed obstacle instead of pressing it against its clearance row
+        qc = c + self.src.rel
         f = transport_forces(c, self.goal, qc, self.world_obs, self.tiapf)
         v_nom = f.command
         a_env = 0.5 * self._a_b()
