@@ -18,7 +18,12 @@ The model
   only model in which the fault does not brake the object.)
 * **New spots** come from Eq. 3.2 in the object's frame with the failed robots excluded
   (they do not stay under the object, so Eq. 3.1 has nothing to keep clear of), assigned
-  by the Hungarian method (Eq. 3.3-3.4). Positions below are relative to c_o.
+  by the Hungarian method (Eq. 3.3-3.4). Positions below are relative to c_o. *Unless a
+  spot is unreachable at the leg's end*: when the object reaches its goal with a
+  world-fixed obstacle or failed robot w under it, a spot within rho of w - goal can
+  never be reached (the mover's clearance row pins it and the object stays at its goal);
+  the spots are then recomputed by Eq. 3.2 with Eq. 3.1 keeping d_r from the points
+  w - goal within d_r of the object (when that is feasible; else the first spots stay).
 * **Carriers and movers.** A survivor that is not repositioning moves with the object
   (no slip): it *carries*. The survivor that repositions (the *mover*) slides under the
   object without friction and still supports it (the thesis's assumption; PHYSICS.md
@@ -145,7 +150,11 @@ and its spot satisfy the ZMP-disc cone of the others (so the straight move is ba
 the thesis's test with the dynamic margin), no other robot stands within rho_c of its
 spot, and the object can brake at the move's rate (above); else it is deferred and the
 next one tries (a robot waiting only for the object to slow down does not make the queue
-stuck). A mover is done when it is within
+stuck). A mover whose box could not be renewed (*held*) has a zero
+nominal relative velocity: it stops relative to the object, hands off and re-queues.
+The object's nominal (Eq. 4.1-4.3) repels every survivor from the world-fixed obstacles,
+the mover included (the object's motion displaces it too), so the object steers the mover
+around them instead of pressing it against its clearance row. A mover is done when it is within
 ``goal_tol`` of its spot and moves with the object (relative speed <= a_b dt); it then
 carries (its velocity becomes the object's: a change of at most a_b dt, like the
 kernel's final stop). The transition ends when every survivor is on its spot; the
@@ -185,7 +194,7 @@ from .balance import support_margin
 from .barriers import AccelerationPolygon, Barrier, RowFamily, Rows, ZmpLimit, polygon_directions
 from .carry import acceleration_bound
 from .events import Event, Failure
-from .exceptions import InvalidInputError
+from .exceptions import InfeasibleError, InvalidInputError
 from .geometry import (
     ConvexPolygon,
     Obstacle,
@@ -437,6 +446,12 @@ def start_rate(supports: FloatArray, dynamics: DynamicsParams, tol_a: float = 0.
     depth = support_margin(np.zeros(2), supports)
     lim = (d.gravity / d.com_height) * (depth - d.zmp_margin - tol_a * d.com_height / d.gravity)
     return min(a_b, lim) if lim > 0 else a_b
+
+
+def _spot_blocked(spots: FloatArray, points: FloatArray, rho: float) -> bool:
+    """Whether a spot lies within ``rho`` of one of ``points`` (both (k, 2), one frame)."""
+    d = np.linalg.norm(spots[:, None, :] - points[None, :, :], axis=2)
+    return bool(d.size and float(d.min()) < rho)
 
 
 def can_hold(supports: FloatArray, radius: float) -> bool:
@@ -1562,6 +1577,33 @@ def transition(
         )
         new = np.asarray(fres.positions, dtype=float)
         form_info: dict[str, Any] = {"objective": fres.objective, "method": fres.method}
+        # The spots must be reachable where the object ends the leg: at the goal, a
+        # world-fixed obstacle (a failed robot, an environment obstacle) lies at
+        # w - goal in the object's frame, and a spot within rho of it can never be
+        # reached there (its clearance row pins the mover; issue 16's stalled campaign
+        # missions 4, 16, 33, 40, 48, 64, 65, 99). Such spots are recomputed by Eq. 3.2
+        # with those points as Eq. 3.1 obstacles (d_r from each), when it is feasible.
+        rho = float(safety.clearance if safety.clearance is not None else reposition.rho_c)
+        fixed = np.vstack([obstacle_array(list(obstacles)), f_pos.reshape(-1, 2)])
+        at_goal = fixed - goal
+        near = at_goal[
+            (at_goal @ poly_rel.inward_normals.T - poly_rel.offsets).min(axis=1) > -formation.d_r
+        ]
+        if near.shape[0] and _spot_blocked(new, near, rho):
+            try:
+                fres2 = solve_formation(
+                    poly_rel, len(survivors), params=formation, initial=s_rel, faulty=near,
+                    **(formation_kwargs or {}),
+                )  # fmt: skip
+            except InfeasibleError:
+                logger.info("on the move: no Eq. 3.2 formation clear of the goal's obstacles")
+            else:
+                new = np.asarray(fres2.positions, dtype=float)
+                form_info = {
+                    "objective": fres2.objective,
+                    "method": fres2.method,
+                    "clear_at_goal": near.tolist(),
+                }
     else:
         new = np.asarray(spots, dtype=float) - c
         if new.shape != (len(survivors), 2):
