@@ -280,18 +280,35 @@ def test_campaign_collisions_on_the_move_are_gone(index: int) -> None:
             assert float(np.min(arr)) >= -1e-9, name
 
 
-def test_a_stalled_transition_pauses_and_the_mission_succeeds() -> None:
-    """Campaign seed 2026, mid-leg, mission 4: failed robot 2 stays among the carriers
-    (the object cannot move without one hitting it) and 0.25 m from robot 3's new spot;
-    on main the transition ran into max_time (50 s). It now stalls (kind 'trapped'), the
-    object brakes to rest and the survivors finish under the still object."""
+def _campaign_on_move(index: int) -> mc.MissionResult:
     from mrs_convex import campaign as cp
-    from mrs_convex.onthemove import STALL_TIME
     from mrs_convex.scenario import Scenario, run_scenario
 
-    spec = cp.generate_mid_leg_mission(2026, 4)
+    spec = cp.generate_mid_leg_mission(2026, index)
     spec["scenario"].setdefault("mission", {})["reconfigure"] = "on_the_move"
-    res = run_scenario(Scenario.from_dict(spec["scenario"]), safety=True, dynamics=True).result
+    return run_scenario(Scenario.from_dict(spec["scenario"]), safety=True, dynamics=True).result
+
+
+def _no_violation(res: mc.MissionResult) -> None:
+    from mrs_convex import campaign as cp
+
+    m = cp.mission_metrics(res)
+    assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
+    assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
+    for st in res.stages_of("transition"):
+        for name, arr in st.result.margin_arrays().items():
+            assert float(np.min(arr)) >= -1e-9, name
+
+
+def test_a_stalled_transition_pauses_and_the_mission_succeeds() -> None:
+    """Campaign seed 2026, mid-leg, mission 45: the object reaches II while robot 4 is
+    still 0.8 m from its spot, with failed robot 2 between them (an IAPF local minimum of
+    the mover in the object's frame: no temporary targets on the move). The transition
+    stalls (kind 'trapped'), the object brakes to rest and the survivors finish under the
+    still object."""
+    from mrs_convex.onthemove import STALL_TIME
+
+    res = _campaign_on_move(45)
     assert res.success, res.failure
     kinds = [s.kind for s in res.stages]
     i = kinds.index("transition")
@@ -301,9 +318,51 @@ def test_a_stalled_transition_pauses_and_the_mission_succeeds() -> None:
     assert tr.t[-1] - tr.t[0] < 25.0 and STALL_TIME <= tr.t[-1] - tr.t[0]
     ev = [e for e in res.events if e.kind == "pause_fallback"]
     assert ev and "stalled" in ev[-1].detail["reason"]
-    m = cp.mission_metrics(res)
-    assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
-    assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
+    _no_violation(res)
+
+
+def test_spots_are_reachable_where_the_object_ends_the_leg() -> None:
+    """Campaign seed 2026, mid-leg, mission 4: failed robot 2 lies under the object at II,
+    0.23 m (< rho = 0.3 m) from robot 3's Eq. 3.2 spot. On main the object reached II, the
+    mover's clearance row pinned it 7 cm short of the spot and the transition stalled
+    (then paused). The spots are now solved again keeping d_r from the points under the
+    object at the goal, and the whole reconfiguration runs on the move."""
+    from mrs_convex import campaign as cp
+
+    res = _campaign_on_move(4)
+    assert res.success, res.failure
+    assert not [e for e in res.events if e.kind == "pause_fallback"]
+    tr = res.stages_of("transition")[0].result
+    assert tr.success, tr.failure
+    form = next(e for e in tr.events if e.kind == "formation").detail
+    wp = cp.generate_mid_leg_mission(2026, 4)["scenario"]["waypoints"]
+    goal = np.asarray(wp[1]["position"])  # II: the fault is on I -> II
+    failed = next(e for e in tr.events if e.kind == "fault" and e.robot == 2)
+    f_at_goal = np.asarray(failed.detail["position"]) - goal  # in the frame of c_o at II
+    fixed = np.asarray(form["clear_at_goal"])
+    assert np.min(np.linalg.norm(fixed - f_at_goal, axis=1)) < 1e-9
+    spots = np.asarray(form["spots"])  # relative to the centroid
+    d = np.linalg.norm(spots[:, None, :] - fixed[None, :, :], axis=2)
+    assert float(d.min()) >= mc.FormationParams().d_r - 1e-6  # Eq. 3.1, above rho
+    _no_violation(res)
+
+
+def test_a_held_mover_stops_hands_off_and_requeues() -> None:
+    """Campaign seed 2026, mid-leg, mission 3: robot 4's load box cannot be renewed at its
+    move's rates (held). On main its nominal stayed the IAPF's, it slid along the box face
+    above a_b dt and never handed off: the transition stalled. A held mover's nominal
+    relative velocity is now zero: it stops, carries, re-queues and the transition ends
+    on the move."""
+    res = _campaign_on_move(3)
+    assert res.success, res.failure
+    assert not [e for e in res.events if e.kind == "pause_fallback"]
+    tr = res.stages_of("transition")[0].result
+    assert tr.success, tr.failure
+    held = [e for e in tr.events if e.kind == "deferred" and "held" in e.detail.get("reason", "")]
+    assert held
+    moved = [e.robot for e in tr.events if e.kind == "reposition_start"]
+    assert any(moved.count(k) >= 2 for k in {e.robot for e in held})  # it started afresh
+    _no_violation(res)
 
 
 def test_a_stuck_queue_pauses_and_the_mission_succeeds() -> None:
