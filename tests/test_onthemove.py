@@ -365,6 +365,21 @@ def test_a_held_mover_stops_hands_off_and_requeues() -> None:
     _no_violation(res)
 
 
+def test_the_object_steers_the_mover_clear_of_world_fixed_obstacles() -> None:
+    """Campaign seed 2026, mid-leg, mission 68: the object's nominal (Eq. 4.1-4.3) repelled
+    only the carriers, so it pressed robot 7 (the mover) against the clearance row of
+    environment obstacle 0 and both stopped (on main the transition stalled, paused and
+    the next leg's plan failed). The nominal now repels the mover too: the transition ends
+    on the move."""
+    res = _campaign_on_move(68)
+    assert not [e for e in res.events if e.kind == "pause_fallback"]
+    tr = res.stages_of("transition")[0].result
+    assert tr.success, tr.failure
+    assert 7 in [mv["robot"] for mv in tr.moves if mv["reached"]]
+    assert res.success, res.failure
+    _no_violation(res)
+
+
 def test_a_stuck_queue_pauses_and_the_mission_succeeds() -> None:
     """Campaign seed 2026, mid-leg, mission 63: with the yaw bound (mrs_convex.carry) every
     waiting survivor would carry almost all the load (phi < PHI_MIN), so the transition's
