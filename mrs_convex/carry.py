@@ -265,6 +265,74 @@ def _bisect(f_slope: Any, lo: FloatArray, hi: FloatArray, steps: int) -> FloatAr
 
 
 def _radial(p: FloatArray, n: FloatArray, u: FloatArray) -> FloatArray:
+    r""":func:`_radial_general`, the same floating-point operations in a cheaper layout.
+
+    The nested bisection spends its time in numpy's per-call overhead on (E, k) arrays
+    with k <= 3 loaded carriers, most of it in the reduction over k (``sum(axis=1)`` of
+    a short inner axis). Here the per-carrier arrays are (k, E) and the sum over k is
+    additions in index order from +0.0, which is what numpy's reduction does for fewer
+    than 8 terms (its pairwise summation starts at 8; ``tests/test_hot_paths.py`` checks
+    the two agree bit for bit, signed zeros included). Every other element is computed by the same
+    operation on the same operands. The masks of the general code are dropped when
+    they cannot act: r = hypot(a, b) is 0 only if a = b = 0, so with no a = 0 (a
+    depends on tau only, checked per evaluation) both ``np.where`` pick the quotient.
+    With 8 or more columns (never in a formation's loaded vertices) it is the general
+    code.
+    """
+    k = n.shape[1]
+    if k >= 8 or k == 0:
+        return _radial_general(p, n, u)
+    uperp = np.column_stack([-u[:, 1], u[:, 0]])
+    pp = np.stack([-p[..., 1], p[..., 0]], axis=-1)  # p^perp
+    x = np.einsum("ekj,ej->ek", pp, u)
+    y = np.einsum("ekj,ej->ek", pp, uperp)
+    s_sum = n.sum(axis=1)
+    xs = (n * np.abs(x)).sum(axis=1)
+    ys = (n * np.abs(y)).sum(axis=1)
+    big = np.where(xs > _EPS, 2.0 * s_sum / np.maximum(xs, _EPS), 1.0) * (1.0 + 1e-9)
+    tbig = np.where(s_sum > _EPS, (s_sum + big * ys) / np.maximum(s_sum, _EPS), 1.0) + 1e-9
+    xt, yt, nt = x.T.copy(), y.T.copy(), n.T.copy()  # (k, E)
+
+    def colsum(q: FloatArray) -> FloatArray:
+        s = 0.0 + q[0]  # numpy's sum starts from +0.0 (an all -0.0 row sums to +0.0)
+        for j in range(1, k):
+            s += q[j]
+        return s
+
+    def quotient(num: FloatArray, r: FloatArray, exact: bool) -> FloatArray:
+        if exact:  # r > 0 everywhere: the general code's masks select num / r
+            return num / r
+        return np.where(r > 0.0, num / np.where(r > 0.0, r, 1.0), 0.0)
+
+    def inner_t(tau: FloatArray) -> tuple[FloatArray, FloatArray, bool]:
+        a = 1.0 - tau * xt
+        c = -tau * yt
+        exact = bool(a.all())
+        lo, hi = -tbig, tbig.copy()
+        for _ in range(_BISECT_T):
+            mid = 0.5 * (lo + hi)
+            b = mid + c
+            q = quotient(b, np.hypot(a, b), exact)
+            up = colsum(nt * q) > 0.0
+            hi = np.where(up, mid, hi)
+            lo = np.where(up, lo, mid)
+        return 0.5 * (lo + hi), a, exact
+
+    lo, hi = -big, big.copy()
+    for _ in range(_BISECT_TAU):
+        mid = 0.5 * (lo + hi)
+        t, a, exact = inner_t(mid)
+        b = t - mid * yt
+        g = -(a * xt + b * yt)
+        up = colsum(nt * quotient(g, np.hypot(a, b), exact)) > 0.0
+        hi = np.where(up, mid, hi)
+        lo = np.where(up, lo, mid)
+    tau = 0.5 * (lo + hi)
+    t, _, _ = inner_t(tau)
+    return colsum(nt * np.hypot(1.0 - tau * xt, t - tau * yt))
+
+
+def _radial_general(p: FloatArray, n: FloatArray, u: FloatArray) -> FloatArray:
     r"""min over (t, tau) of sum_i n_i |u + t u^perp - tau p_i^perp|, per row (E rows).
 
     ``p`` (E, k, 2), ``n`` (E, k), ``u`` (E, 2). In the frame (u, u^perp) the term i is

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from mrs_convex import carry
 from mrs_convex.barriers import BalanceCone, KeepIn, ObstacleClearance, stack_rows
 from mrs_convex.formation.problem import _next_index, _value_and_gradient
 from mrs_convex.geometry import ConvexPolygon, pair_distances
@@ -190,3 +191,39 @@ def test_edge_slack_is_the_boundary_distance_and_cached_by_value():
     other = _polygon(7)  # same point, another polygon: not the cached answer
     q = np.array([0.1, 0.2])
     assert _same(edge_slack(q, other), q[None, :] @ other.inward_normals.T - other.offsets)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 5, 7])
+def test_column_sums_equal_numpys_short_row_reduction(k):
+    """The fast _radial's sum over k < 8 columns, in index order, == ``sum(axis=1)``
+    (numpy's pairwise summation is sequential below 8 terms), signed zeros included."""
+    rng = np.random.default_rng(k)
+    for e in (1, 2, 7, 256, 2048):
+        q = rng.normal(size=(e, k)) * 10.0 ** rng.integers(-9, 9, size=(e, k))
+        q[rng.random((e, k)) < 0.2] = 0.0
+        q[rng.random((e, k)) < 0.1] = -0.0
+        q[::3] = -0.0  # rows of -0.0 only: numpy's sum is +0.0
+        q[1::3, 0] = -0.0
+        s = 0.0 + q[:, 0]
+        for j in range(1, k):
+            s += q[:, j]
+        assert _same(s, q.sum(axis=1))
+
+
+def test_radial_fast_layout_equals_the_general_bisection():
+    """carry._radial (columns, masks dropped where they cannot act) == _radial_general,
+    bit for bit, on random rows, unloaded carriers, carriers at c and a = 0 exactly."""
+    rng = np.random.default_rng(16)
+    for trial in range(40):
+        e, k = int(rng.integers(1, 200)), int(rng.integers(1, 9))
+        p = rng.normal(size=(e, k, 2)) * (0.3 if trial % 2 else 1.0)
+        n = rng.random((e, k))
+        n[rng.random((e, k)) < 0.25] = 0.0  # unloaded (padded) carriers
+        ang = rng.uniform(0.0, 2.0 * np.pi, e)
+        u = np.column_stack([np.cos(ang), np.sin(ang)])
+        if trial % 3 == 0:
+            p[:, 0, :] = 0.0  # a carrier at the centre of mass: x = y = 0
+        if trial % 5 == 0:  # x = 1 for every row's first carrier: a = 0 where tau = 1
+            u = np.tile([1.0, 0.0], (e, 1))
+            p[:, 0, :] = [0.0, -1.0]
+        assert _same(carry._radial(p, n, u), carry._radial_general(p, n, u)), trial
