@@ -498,10 +498,21 @@ def carry_bound(
         ZMP of Z, or (worst case) a vertex leaves a lone carrier off c. With
         ``"worst"``, phi_c <= 1 - lambda* of :func:`~mrs_convex.onthemove.mover_load_bound`.
     """
+    return _rows_bound(_bound_rows(carriers, boxes, rho_z, loads), sides, cap)
+
+
+def _bound_rows(
+    carriers: FloatArray,
+    boxes: Sequence[tuple[FloatArray, FloatArray]],
+    rho_z: float,
+    loads: str,
+) -> tuple[FloatArray, FloatArray] | None:
+    """The load rows :func:`carry_bound` takes the capacity of: (V, k) loads and
+    (V, k, 2) positions of the loaded carriers; None when there is no carrier."""
     car = np.asarray(carriers, dtype=float).reshape(-1, 2)
     s = car.shape[0]
     if s == 0:
-        return 0.0
+        return None
     if loads == "worst":
         n_all = load_vertices(car, boxes, rho_z)
         pos_all = np.broadcast_to(car, (n_all.shape[0], s, 2))
@@ -512,7 +523,7 @@ def carry_bound(
     held = ~np.any(np.isnan(n_all), axis=1)  # a ZMP outside the supports' hull: the
     n_all, pos_all = n_all[held], pos_all[held]  # filter's ZMP rows exclude it
     if n_all.shape[0] == 0:
-        return 0.0
+        return n_all, pos_all
     # rows by increasing carrier share: the smallest shares give a low running minimum
     order = np.argsort(n_all.sum(axis=1))
     n_all, pos_all = n_all[order], pos_all[order]
@@ -521,8 +532,60 @@ def carry_bound(
     idx = np.argsort(~(n_all > 0), axis=1, kind="stable")[:, :k]
     n = np.take_along_axis(n_all, idx, axis=1)
     pos = np.take_along_axis(pos_all, idx[:, :, None], axis=1)
+    return n, pos
+
+
+def _rows_bound(rows: tuple[FloatArray, FloatArray] | None, sides: int, cap: float) -> float:
+    """:func:`carry_bound` of the rows of :func:`_bound_rows`."""
+    if rows is None or rows[0].shape[0] == 0:
+        return 0.0
+    n, pos = rows
     r = moment_free_capacity(pos, n, sides)
     return float(min(1.0, cap, r.min()))
+
+
+def _holds(rows: tuple[FloatArray, FloatArray] | None, sides: int, level: float) -> bool:
+    r"""Whether ``_rows_bound(rows, sides, 1.0) >= level`` is certain without the bisection.
+
+    A sufficient condition (False says nothing). ``moment_free_capacity`` returns, per
+    load row, min(sum n, min over the directions u of the value r~ that :func:`_radial`
+    computes), clipped at 0. r~ is the objective
+    :math:`\sum_i n_i \|(1 - \tau x_i,\ t - \tau y_i)\|` evaluated in floating point at
+    the bisection's last (t, tau), |tau| <= ``big`` = 2 S / X (S = sum n, X = sum n |x|).
+    Each term is >= its first coordinate, so in exact arithmetic r~ >= G(tau) >=
+    min G, :math:`G(\tau) = \sum_i n_i |1 - \tau x_i|`: convex, piecewise linear, its
+    minimum at a kink tau = 1 / x_j or (no kink) anywhere, e.g. tau = 0. The rounding
+    of r~ (1 - tau x_i, hypot within an ulp, the products and the sum of nonnegative
+    terms) lowers it by at most ~1e-15 (S + |tau| X) <= 4e-15 S, and the evaluation of
+    G at the rounded kinks here errs by ~1e-15 (G + S); the test keeps a margin of 1e-10
+    (and a relative 1e-12) above both. Then every row's value is >= level, and so is
+    their minimum min(1, r.min()) when level <= 1.
+    """
+    if rows is None or rows[0].shape[0] == 0 or not (0.0 <= level <= 1.0):
+        return False
+    n, pos = rows
+    if not (np.all(np.isfinite(n)) and np.all(np.isfinite(pos))) or np.any(n < -_FEAS):
+        return False  # moment_free_capacity raises: the general path says so
+    try:
+        dirs = polygon_vertex_directions(sides)
+    except InvalidInputError:
+        return False
+    n = np.maximum(n, 0.0)
+    s_sum = n.sum(axis=1)  # moment_free_capacity's cap of each row, the same sum
+    if not (np.all(s_sum >= level) and np.all(s_sum <= 2.0)):
+        return False
+    v, m = n.shape[0], dirs.shape[0]
+    rows_i = np.repeat(np.arange(v), m)
+    p, w, u = pos[rows_i], n[rows_i], np.tile(dirs, (v, 1))
+    pp = np.stack([-p[..., 1], p[..., 0]], axis=-1)  # p^perp, as _radial
+    x = np.einsum("ekj,ej->ek", pp, u)
+    with np.errstate(divide="ignore", over="ignore"):
+        kinks = np.where(x != 0.0, 1.0 / np.where(x != 0.0, x, 1.0), 0.0)
+    taus = np.concatenate([np.zeros((x.shape[0], 1)), kinks], axis=1)  # (E, k + 1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        g = (w[:, None, :] * np.abs(1.0 - taus[:, :, None] * x[:, None, :])).sum(axis=2)
+    low = g.min(axis=1)
+    return bool(np.all(low * (1.0 - 1e-12) >= level + 1e-10))
 
 
 def _compliant_rows(
@@ -590,7 +653,10 @@ def acceleration_bound(
         return carry_bound(carriers, boxes, rho_z * t, loads, sides, cap=1.0)
 
     t1 = float(cap)
-    f1 = f(t1)
+    rows = _bound_rows(carriers, boxes, rho_z * t1, loads)
+    if _holds(rows, sides, t1):  # f(t1) >= t1 for certain: its value cannot matter
+        return t1
+    f1 = _rows_bound(rows, sides, 1.0)  # = f(t1)
     if f1 >= t1:
         return t1
     best = f1  # sound: phi(t1)

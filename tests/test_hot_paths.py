@@ -227,3 +227,40 @@ def test_radial_fast_layout_equals_the_general_bisection():
             u = np.tile([1.0, 0.0], (e, 1))
             p[:, 0, :] = [0.0, -1.0]
         assert _same(carry._radial(p, n, u), carry._radial_general(p, n, u)), trial
+
+
+def _carry_case(rng: np.random.Generator) -> tuple[np.ndarray, list, float]:
+    s = int(rng.integers(2, 6))
+    ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, s))
+    car = np.column_stack([np.cos(ang), np.sin(ang)]) * rng.uniform(0.2, 0.8, (s, 1))
+    centre = rng.uniform(-0.3, 0.3, 2)
+    half = rng.uniform(0.05, 0.3)
+    return car, [(centre - half, centre + half)], float(rng.uniform(0.01, 0.25))
+
+
+def test_certified_capacity_never_overstates_the_bisection():
+    """carry._holds(rows, level) (no bisection) implies the bisection's value >= level,
+    for levels just below, at and above the computed value."""
+    rng = np.random.default_rng(161)
+    claimed = 0
+    for _ in range(60):
+        car, boxes, rho = _carry_case(rng)
+        for loads in ("compliant", "worst"):
+            rows = carry._bound_rows(car, boxes, rho, loads)
+            f = carry._rows_bound(rows, 16, 1.0)
+            for level in (f - 1e-3, f - 2e-10, f - 1e-11, f, f + 1e-12, 0.5 * f, 0.0):
+                if carry._holds(rows, 16, level):
+                    claimed += 1
+                    assert f >= level
+    assert claimed > 20  # the certificate does act
+
+
+def test_acceleration_bound_certificate_equals_the_general_path(monkeypatch):
+    """acceleration_bound with the certificate == without it (always the bisection)."""
+    rng = np.random.default_rng(162)
+    cases = [(*_carry_case(rng), float(rng.uniform(0.3, 1.0))) for _ in range(40)]
+    fast = [carry.acceleration_bound(c, b, r, cap=cap) for c, b, r, cap in cases]
+    monkeypatch.setattr(carry, "_holds", lambda rows, sides, level: False)
+    slow = [carry.acceleration_bound(c, b, r, cap=cap) for c, b, r, cap in cases]
+    assert _same(np.array(fast), np.array(slow))
+    assert len(set(fast)) > 5
