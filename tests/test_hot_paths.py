@@ -258,8 +258,16 @@ def test_certified_capacity_never_overstates_the_bisection():
 def test_acceleration_bound_certificate_equals_the_general_path(monkeypatch):
     """acceleration_bound with the certificate == without it (always the bisection)."""
     rng = np.random.default_rng(162)
-    cases = [(*_carry_case(rng), float(rng.uniform(0.3, 1.0))) for _ in range(40)]
+    cases = [(*_carry_case(rng), float(rng.uniform(0.02, 1.0))) for _ in range(60)]
+    holds, used = carry._holds, []
+
+    def counted(rows, sides, level):
+        used.append(holds(rows, sides, level))
+        return used[-1]
+
+    monkeypatch.setattr(carry, "_holds", counted)
     fast = [carry.acceleration_bound(c, b, r, cap=cap) for c, b, r, cap in cases]
+    assert 5 <= sum(used) <= len(used) - 5  # both paths are taken
     monkeypatch.setattr(carry, "_holds", lambda rows, sides, level: False)
     slow = [carry.acceleration_bound(c, b, r, cap=cap) for c, b, r, cap in cases]
     assert _same(np.array(fast), np.array(slow))
