@@ -1075,27 +1075,41 @@ class _MissionRun:
         return None
 
     def _reposition_still(self, survivors: list[int], leg: int, where: str) -> Failure | None:
-        """The survivors reposition under the still object (Sec. 3.5-3.6, no new fault);
-        the formation keeps d_r from the obstacles and failed robots under it (Eq. 3.1)."""
+        """The survivors reposition under the still object (Sec. 3.5-3.6, no new fault).
+
+        The formation keeps d_r (Eq. 3.1) from the obstacles and failed robots under the
+        object. If a spot then lies within the collision range rho_c of one beside it
+        (the transition stopped the object next to it: campaign seed 2026 mid-leg
+        missions 20, 64 and 99 on main 2f611f8 failed so where the pause succeeds),
+        Eq. 3.2 is solved once more keeping d_r also from every point
+        within rho_c of the edges (``boundary_distance > -rho_c``: outside, minus an edge
+        line's violation, at most the Euclidean distance, so no such point is missed).
+        """
         team = self.team
         obs = self._all_obstacles()
         xy = obstacle_array(list(obs)).reshape(-1, 2)
-        under = xy[np.asarray(team.polygon.contains(xy), dtype=bool)] if xy.size else xy
-        try:
-            res = self.reconfigure(
-                team.polygon, team.q, [], obs, robot_ids=list(team.ids), t0=team.t,
-                avoid=under if under.shape[0] else None,
-            )  # fmt: skip
-        except InfeasibleError as exc:
-            return Failure(
-                "infeasible",
-                team.t,
-                None,
-                (),
-                f"reconfiguration at {where} (after the transition fell back to the pause) "
-                f"is infeasible: {exc}",
-                stage=f"reconfiguration at {where}",
-            )
+        rho_c = float(self.reconfigure.keywords["iapf"].rho_c)  # type: ignore[union-attr]
+        depth = np.asarray(team.polygon.boundary_distance(xy)) if xy.size else np.zeros(0)
+        under, near = xy[depth >= -1e-9], xy[depth > -rho_c]
+        for avoid in (under, near):
+            try:
+                res = self.reconfigure(
+                    team.polygon, team.q, [], obs, robot_ids=list(team.ids), t0=team.t,
+                    avoid=avoid if avoid.shape[0] else None,
+                )  # fmt: skip
+                break
+            except InfeasibleError as exc:
+                why = exc
+                if avoid.shape[0] == near.shape[0]:  # nothing more to keep off
+                    return Failure(
+                        "infeasible",
+                        team.t,
+                        None,
+                        (),
+                        f"reconfiguration at {where} (after the transition, under the still "
+                        f"object) is infeasible: {why}",
+                        stage=f"reconfiguration at {where}",
+                    )
         return self._record_reconfiguration(res, leg, where, survivors)
 
     def _record_leg(self, team: _Team, leg: int, tr: TransportResult) -> float:

@@ -401,3 +401,43 @@ def test_a_stuck_queue_pauses_and_the_mission_succeeds() -> None:
     m = cp.mission_metrics(res)
     assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
     assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
+
+
+def test_under_the_still_object_spots_keep_off_an_obstacle_beside_it() -> None:
+    """After a transition (stalled, or at rest at its last waypoint) the survivors
+    reposition under the still object. Obstacle A lies outside the object, 0.15 m from its
+    edge and 0.25 m (< rho_c = 0.3 m) from the corner spot Eq. 3.2 gives: keeping d_r only
+    from the points under the object leaves that spot infeasible (the failure of campaign
+    seed 2026 mid-leg missions 20, 64, 99 on an earlier main); the stage now solves Eq. 3.2
+    once more keeping d_r from A too."""
+    from functools import partial
+
+    from mrs_convex.exceptions import InfeasibleError
+    from mrs_convex.mission import _MissionRun, _Team
+    from mrs_convex.reposition import reconfigure
+
+    poly = mc.ConvexPolygon([[-2, -1.5], [2, -1.5], [2, 1.5], [-2, 1.5]])
+    q = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    obstacle = mc.Obstacle("A", [2.15, 1.4])
+    stage = partial(reconfigure, iapf=mc.IAPFParams())
+    with pytest.raises(InfeasibleError, match="from obstacle 'A'"):
+        stage(poly, q, [], [obstacle], robot_ids=[1, 2, 3, 4])  # the thesis's keep-off
+    run = _MissionRun(
+        team=_Team(q=q.copy(), ids=[1, 2, 3, 4], polygon=poly),
+        waypoints=(),
+        obstacles=(obstacle,),
+        faults=(),
+        stages=[],
+        events=[],
+        notify=lambda _msg: None,
+        reconfigure=stage,
+        transport=None,  # type: ignore[arg-type]
+        robot_radius=0.1,
+        max_time=None,
+    )
+    assert run._reposition_still([1, 2, 3, 4], 1, "t = 0 s") is None
+    res = run.stages[-1].result
+    assert res.success
+    spots = np.array(list(res.targets.values()))
+    assert float(np.linalg.norm(spots - obstacle.position, axis=1).min()) >= 0.3
+    assert np.allclose(run.team.q, spots, atol=mc.MotionParams().goal_tol + 1e-9)
