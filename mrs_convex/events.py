@@ -38,6 +38,8 @@ EVENT_KINDS: dict[str, str] = {
     "reposition_start": "a survivor starts repositioning under the moving object (on the move)",
     "pause_fallback": "on the move was refused (the survivors alone cannot hold the object): pause",
     "transition_end": "every survivor is on its new spot: the transport goes on (on the move)",
+    "finish_at_rest": "on the move, the object stopped at its waypoint first: the survivors "
+    "left reposition under the still object (Sec. 3.5-3.6)",
 }
 
 
@@ -93,6 +95,8 @@ FAILURE_KINDS: dict[str, str] = {
     "plan_failed": "the planned escape could not be followed (or planning failed)",
     "time_limit": "a stage did not finish within motion.max_time",
     "queue_stuck": "no waiting robot can reposition (Sec. 3.6)",
+    "at_goal": "on the move, the object stopped at its waypoint before every survivor was "
+    "on its spot (the rest is done under the still object)",
     "infeasible": "the reconfiguration has no feasible formation or spot",
     "too_few_robots": "fewer than 3 survivors (Sec. 3.1: n - m >= 3)",
     "mission_time_limit": "the mission's own time limit was reached",

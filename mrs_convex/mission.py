@@ -848,6 +848,8 @@ class _MissionRun:
     goal_rule: tuple[float, float] | None = None
     #: the object's velocity between stages (on the move: legs do not stop at faults), m/s
     velocity: FloatArray = field(default_factory=lambda: np.zeros(2))
+    #: the last waypoint an on-the-move transition reached and left (its legs are done)
+    passed: int = 0
 
     def __post_init__(self) -> None:
         self.pending_time = sorted(
@@ -962,7 +964,9 @@ class _MissionRun:
         ``onthemove.STALL_TIME``) or whose queue is stuck (kind ``queue_stuck``: no waiting
         survivor may move on the move, e.g. it would carry almost all the load; every
         survivor then carries) brakes to rest and the survivors finish under the still
-        object, as the pause does (event ``pause_fallback``).
+        object, as the pause does (event ``pause_fallback``). One whose object stops at
+        its waypoint first (kind ``at_goal``) finishes the same way (event
+        ``finish_at_rest``): the object would wait there anyway.
         """
         from .onthemove import (
             brake_path,
@@ -1028,6 +1032,15 @@ class _MissionRun:
             logger.info("on the move refused at %s: pausing", where)
             return False
         self.notify(f"on-the-move reconfiguration at {where}: robots {newly} failed")
+        # the object may go on past waypoints during the transition (it stops at each, as
+        # a leg does) unless a fault waits there or at a later time (they act between
+        # stages, at the waypoint they name)
+        then = []
+        if not self.pending_time:
+            for j in range(heading, len(self.waypoints) - 1):
+                if self.by_waypoint.get(j):
+                    break
+                then.append(self.waypoints[j + 1].position)
         res = self.on_the_move(  # type: ignore[misc]
             team.polygon,
             team.q,
@@ -1037,12 +1050,22 @@ class _MissionRun:
             self._all_obstacles(),
             v0=self.velocity,
             t0=team.t,
+            then=then,
         )
         t1 = _end_time(res, team.t)
         self.stages.append(
             MissionStage("transition", heading, team.t, t1, res, tuple(survivors), where)
         )
-        self.events.extend(res.events)
+        passed = iter(self.waypoints[heading : heading + res.waypoints_passed])
+        self.events.extend(
+            replace(e, detail={"waypoint": next(passed).label, **e.detail})
+            if e.kind == "goal_reached"
+            else e
+            for e in res.events
+        )
+        if res.waypoints_passed:  # the legs to those waypoints are done
+            self.passed = heading + res.waypoints_passed - 1
+            heading += res.waypoints_passed
         self.margins.update(res)
         team.bury(newly, self.robot_radius)
         team.keep(survivors, res.final_robots)
@@ -1050,15 +1073,25 @@ class _MissionRun:
         team.t = t1
         self.velocity = np.array(res.final_velocity, dtype=float)
         rec = res.failure_record
-        if not res.success and rec is not None and rec.kind in ("trapped", "queue_stuck"):
-            what = "stalled" if rec.kind == "trapped" else "could not go on"
+        if (
+            not res.success
+            and rec is not None
+            and rec.kind in ("trapped", "queue_stuck", "at_goal")
+        ):
+            if rec.kind == "at_goal":  # the object waits at its waypoint anyway
+                kind, reason = "finish_at_rest", str(res.failure)
+                # at rest: |v| <= a_b dt, the kernel's stop (no braking leg)
+                self.velocity = np.zeros(2)
+            else:
+                what = "stalled" if rec.kind == "trapped" else "could not go on"
+                kind, reason = "pause_fallback", f"the transition {what}: {res.failure}"
             self.events.append(
                 Event(
-                    "pause_fallback",
+                    kind,
                     "mrs",
                     team.t,
                     by=tuple(f"robot {k}" for k in newly),
-                    detail={"reason": f"the transition {what}: {res.failure}", "where": where},
+                    detail={"reason": reason, "where": where},
                 )
             )
             why = self._brake_to_rest(heading)
@@ -1301,6 +1334,8 @@ class _MissionRun:
         team, wps, max_time = self.team, self.waypoints, self.max_time
         name = f"transport {wps[leg - 1].label} -> {wps[leg].label}"
         while True:
+            if leg <= self.passed:  # a transition went on past this waypoint
+                return None
             if max_time is not None and team.t >= max_time:
                 return self._time_limit(leg)
             t_stop = float(self.pending_time[0].at_time) if self.pending_time else None  # type: ignore[arg-type]

@@ -18,12 +18,11 @@ The model
   only model in which the fault does not brake the object.)
 * **New spots** come from Eq. 3.2 in the object's frame with the failed robots excluded
   (they do not stay under the object, so Eq. 3.1 has nothing to keep clear of), assigned
-  by the Hungarian method (Eq. 3.3-3.4). Positions below are relative to c_o. *Unless a
-  spot is unreachable at the leg's end*: when the object reaches its goal with a
-  world-fixed obstacle or failed robot w under it, a spot within rho of w - goal can
-  never be reached (the mover's clearance row pins it and the object stays at its goal);
-  the spots are then recomputed by Eq. 3.2 with Eq. 3.1 keeping d_r from the points
-  w - goal within d_r of the object (when that is feasible; else the first spots stay).
+  by the Hungarian method (Eq. 3.3-3.4). Positions below are relative to c_o. (A spot
+  can be unreachable where the object stops, within rho of a failed robot or obstacle
+  under it there: the object then goes on to its next waypoint, or, at the last one, the
+  mission finishes under the still object with Eq. 3.1 keeping the spots clear; see
+  "Waypoints on the way".)
 * **Carriers and movers.** A survivor that is not repositioning moves with the object
   (no slip): it *carries*. The survivor that repositions (the *mover*) slides under the
   object without friction and still supports it (the thesis's assumption; PHYSICS.md
@@ -159,6 +158,18 @@ around them instead of pressing it against its clearance row. A mover is done wh
 carries (its velocity becomes the object's: a change of at most a_b dt, like the
 kernel's final stop). The transition ends when every survivor is on its spot; the
 transport leg then continues with the object's velocity (``transport(..., v0=)``).
+
+**Waypoints on the way.** A transport leg stops at its waypoint; so does the object of
+a transition, and when survivors are still to move it goes on to the next waypoint
+(``transition(..., then=)``; event ``goal_reached``): the mission passes the waypoints
+after the fault's leg unless a fault waits at one or at a later time. Before this rule
+the object waited at the waypoint until the transition ended (campaign seed 2026
+mid-leg: 10 of 47 transitions, e.g. mission 1 with 6 s at rest; the median on-the-move /
+pause time ratio over the transitions fell from 1.018 to 0.848 with it). At rest at the
+*last* waypoint, no new move starts; once the current one ends the transition ends with
+kind ``"at_goal"`` and the mission repositions the robots left under the still object
+(event ``finish_at_rest``), with the pause's stage (its temporary targets, no load boxes
+or moving-object rates); the object would wait there anyway.
 A queue in which no waiting robot may move ends the transition with kind ``"queue_stuck"``;
 the mission then brakes and finishes under the still object (``pause_fallback``).
 
@@ -194,7 +205,7 @@ from .balance import support_margin
 from .barriers import AccelerationPolygon, Barrier, RowFamily, Rows, ZmpLimit, polygon_directions
 from .carry import acceleration_bound
 from .events import Event, Failure
-from .exceptions import InfeasibleError, InvalidInputError
+from .exceptions import InvalidInputError
 from .geometry import (
     ConvexPolygon,
     Obstacle,
@@ -448,12 +459,6 @@ def start_rate(supports: FloatArray, dynamics: DynamicsParams, tol_a: float = 0.
     return min(a_b, lim) if lim > 0 else a_b
 
 
-def _spot_blocked(spots: FloatArray, points: FloatArray, rho: float) -> bool:
-    """Whether a spot lies within ``rho`` of one of ``points`` (both (k, 2), one frame)."""
-    d = np.linalg.norm(spots[:, None, :] - points[None, :, :], axis=2)
-    return bool(d.size and float(d.min()) < rho)
-
-
 def can_hold(supports: FloatArray, radius: float) -> bool:
     """Whether ``supports`` (relative to c_o) hold the disc of ``radius`` about c_o."""
     return support_margin(np.zeros(2), supports) >= radius - _TOL
@@ -626,6 +631,33 @@ class _Stall(Monitor):
         )
 
 
+class _AtGoal(Monitor):
+    """Fatal (kind ``at_goal``) once the object is at rest at its waypoint and no survivor
+    moves any more, with survivors still to reposition: the mission finishes their moves
+    under the still object (the pause's stage), as the object would wait there anyway."""
+
+    name = "at_goal"
+    kind = "at_goal"
+
+    def __init__(self, ctrl: TransitionController) -> None:
+        super().__init__(0.0, fatal=True, tol=0.5)
+        self.ctrl = ctrl
+
+    def measure(self, positions: FloatArray, centroid: FloatArray) -> float:
+        c = self.ctrl
+        return -1.0 if c.at_goal and c.src.mover is None and c.pending else 0.0
+
+    def explain(
+        self, positions: FloatArray, centroid: FloatArray, t: float | None = None
+    ) -> tuple[Any, tuple[str, ...], str]:
+        left = [self.ctrl.robot_ids[i] for i in self.ctrl.pending]
+        return (
+            None,
+            (),
+            f"the object stopped at its waypoint with robots {left} still to reposition",
+        )
+
+
 class _PairClearance(Monitor):
     """Smallest centre distance between two survivors, m (limit rho_c)."""
 
@@ -683,12 +715,18 @@ class TransitionController:
         dynamics: DynamicsParams,
         t0: float,
         rho: float,
+        then: Sequence[FloatArray] = (),
     ) -> None:
         self.src = source
         self.polygon = polygon_rel
         self.robot_ids = tuple(ids)
         self.spots = np.array(spots, dtype=float)
         self.goal = np.array(goal, dtype=float)
+        #: the waypoints after ``goal`` the object may go on to (each after it stopped
+        #: at the one before, as a transport leg does)
+        self.then = [np.array(g, dtype=float) for g in then]
+        #: steps at which the object reached a waypoint and headed to the next one
+        self.goal_steps: list[int] = []
         self.env = env
         self.failed = failed
         self.failed_labels = list(failed_labels)
@@ -712,6 +750,9 @@ class TransitionController:
         self._box: tuple[FloatArray, FloatArray] | None = None
         self.restarts = 0
         self.held = False  # the mover's box was not renewed: it stops and re-queues
+        #: the object stopped at its last waypoint: no new move starts (once the current
+        #: one ends, the mission finishes under the still object, kind ``at_goal``)
+        self.at_goal = False
         self._bound_cache: dict[tuple[int, bytes], tuple[float, tuple[FloatArray, FloatArray]]] = {}
         # the braking rates of the current move (object a_b, relative kappa a_b): fixed
         # for a whole move so that every step's braking promise holds at the next step
@@ -961,11 +1002,35 @@ class TransitionController:
 
     def _bookkeeping(self) -> None:
         m = self.src.mover
+        rest = self._a_b() * self.dt
+        if (
+            not self.at_goal
+            and float(np.linalg.norm(self.src.v)) <= rest
+            and float(np.linalg.norm(self.goal - self.src.c)) <= self.motion.goal_tol
+        ):
+            if self.then:
+                # a waypoint on the way: the object goes on to the next one (the mover
+                # goes on too; the transport leg would have stopped here as well)
+                self.events.append(
+                    Event(
+                        "goal_reached",
+                        "mrs",
+                        self.t,
+                        detail={"goal": self.goal.tolist(), "centroid": self.src.c.tolist()},
+                    )
+                )
+                self.goal = self.then.pop(0)
+                self.goal_steps.append(self.k)
+            else:
+                # at rest at its last waypoint: nothing moves on any more, so the rest is
+                # the pause's (Sec. 3.5-3.6 under the still object, with its temporary
+                # targets and without the moving object's rates and load boxes)
+                self.at_goal = True
         if m is not None:
             err = float(np.linalg.norm(self.src.rel[m] - self.spots[m]))
             rel_speed = float(np.linalg.norm(self.src.u))
             done = err <= self.motion.goal_tol
-            if (done or self.held) and rel_speed <= self._a_b() * self.dt:
+            if (done or self.held) and rel_speed <= rest:
                 self._handoff = self.src.u.copy()  # the hand-off step keeps its drive
                 self._handoff_rate = self._a_b()
                 k = self.robot_ids[m]
@@ -995,7 +1060,7 @@ class TransitionController:
                 step = self._box_need(float(np.linalg.norm(self.src.u)))
                 if np.any(p - step < lo) or np.any(p + step > hi):
                     self._next_box(m)
-        if self.src.mover is None and self.pending and not self.stuck:
+        if self.src.mover is None and self.pending and not self.stuck and not self.at_goal:
             self._start_next()
 
     def _a_b(self) -> float:
@@ -1310,7 +1375,10 @@ class TransitionResult:
         (object and mover), the mover's thesis number (-1: none).
     events
         transition_start, formation, assignment, reposition_start, deferred, reached,
-        safety_*, transition_end or failure.
+        goal_reached (a waypoint on the way), safety_*, transition_end or failure.
+    goal_steps
+        Rows at which the object, at rest at a waypoint, headed on to the next one
+        (``transition(..., then=)``); ``params["goals"]`` lists the waypoints.
     """
 
     trajectory: Trajectory
@@ -1324,10 +1392,16 @@ class TransitionResult:
     final_velocity: FloatArray
     obstacles: list[Obstacle] = field(default_factory=list)
     params: dict[str, Any] = field(default_factory=dict)
+    goal_steps: list[int] = field(default_factory=list)
 
     @property
     def t(self) -> FloatArray:
         return self.trajectory.t
+
+    @property
+    def waypoints_passed(self) -> int:
+        """How many waypoints the object reached and left during the transition."""
+        return len(self.goal_steps)
 
     @property
     def success(self) -> bool:
@@ -1375,13 +1449,23 @@ class TransitionResult:
 
     @property
     def real_goal(self) -> FloatArray:
-        """The waypoint the object headed to (2,), m."""
-        return np.asarray(self.params.get("goal", (math.nan, math.nan)), dtype=float)
+        """The waypoint the object headed to at the end (2,), m."""
+        goals = self.params.get("goals") or [self.params.get("goal", (math.nan, math.nan))]
+        return np.asarray(goals[len(self.goal_steps)], dtype=float)
 
     @property
     def goal(self) -> FloatArray:
-        """(T, 2) the object's goal at every row (the waypoint), m."""
-        return np.repeat(self.real_goal[None], self.trajectory.t.shape[0], axis=0)
+        """(T, 2) the object's goal at every row (the waypoint it headed to), m."""
+        goals = np.asarray(
+            self.params.get("goals") or [self.params.get("goal", (math.nan, math.nan))],
+            dtype=float,
+        )
+        which = np.searchsorted(
+            np.asarray(self.goal_steps, dtype=int),
+            np.arange(self.trajectory.t.shape[0]),
+            side="right",
+        )
+        return goals[which]
 
     def polygon_at(self, k: int) -> ConvexPolygon:
         """The object at row ``k``."""
@@ -1423,7 +1507,11 @@ class TransitionResult:
         return float(np.min(self.trajectory.values["balance"]))
 
     def violations(self, tol: float = 1e-9) -> list[Violation]:
-        return self.trajectory.violations(tol)
+        """The safety monitors' violation episodes (clearance, robot clearance, boundary,
+        balance); the monitors that only end the run (a stuck queue, a stall, the object
+        at rest at its waypoint) are not safety margins and are left out."""
+        ends = {_Progress.name, _Stall.name, _AtGoal.name}
+        return [v for v in self.trajectory.violations(tol) if v.monitor not in ends]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form (the mission log's ``transition`` stage)."""
@@ -1450,6 +1538,7 @@ class TransitionResult:
             "safety_status": list(tr.safety_status),
             "obstacles": [obstacle_dict(o) for o in self.obstacles],
             "params": self.params,
+            "goal_steps": list(self.goal_steps),
             "margins": {
                 k: [finite_or_none(float(x)) for x in v] for k, v in self.margin_arrays().items()
             },
@@ -1477,6 +1566,7 @@ def transition(
     dynamics: DynamicsParams | None = None,
     t0: float = 0.0,
     spots: FloatArray | None = None,
+    then: Sequence[FloatArray] = (),
 ) -> TransitionResult:
     """Reconfigure on the move (module docstring): the object keeps moving to ``goal``.
 
@@ -1509,6 +1599,12 @@ def transition(
         Mission time of the fault, s.
     spots
         (s, 2) explicit new spots (world frame at ``t0``) instead of Eq. 3.2.
+    then
+        Waypoints after ``goal`` (each (2,), m) the object may go on to during the
+        transition: at rest at one (as a transport leg ends), it heads to the next one
+        and the survivors keep repositioning (event ``goal_reached``). At rest at the
+        last one with survivors still to move, the transition ends (kind ``at_goal``;
+        the mission finishes under the still object).
 
     Returns
     -------
@@ -1539,6 +1635,9 @@ def transition(
     if unknown:
         raise InvalidInputError(f"failed robots {unknown} are not among robot_ids {ids}")
     goal = as_point(goal, "goal")
+    if isinstance(then, np.ndarray) and then.ndim == 1:
+        raise InvalidInputError("then must be a sequence of (2,) waypoints, got one point")
+    later = [as_point(g, f"then[{j}]") for j, g in enumerate(then)]
     survivors = [k for k in ids if k not in fl]
     if len(survivors) < 3:
         raise InvalidInputError(f"on the move needs >= 3 survivors, got {survivors}")
@@ -1577,33 +1676,6 @@ def transition(
         )
         new = np.asarray(fres.positions, dtype=float)
         form_info: dict[str, Any] = {"objective": fres.objective, "method": fres.method}
-        # The spots must be reachable where the object ends the leg: at the goal, a
-        # world-fixed obstacle (a failed robot, an environment obstacle) lies at
-        # w - goal in the object's frame, and a spot within rho of it can never be
-        # reached there (its clearance row pins the mover; issue 16's stalled campaign
-        # missions 4, 16, 33, 40, 48, 64, 65, 99). Such spots are recomputed by Eq. 3.2
-        # with those points as Eq. 3.1 obstacles (d_r from each), when it is feasible.
-        rho = float(safety.clearance if safety.clearance is not None else reposition.rho_c)
-        fixed = np.vstack([obstacle_array(list(obstacles)), f_pos.reshape(-1, 2)])
-        at_goal = fixed - goal
-        near = at_goal[
-            (at_goal @ poly_rel.inward_normals.T - poly_rel.offsets).min(axis=1) > -formation.d_r
-        ]
-        if near.shape[0] and _spot_blocked(new, near, rho):
-            try:
-                fres2 = solve_formation(
-                    poly_rel, len(survivors), params=formation, initial=s_rel, faulty=near,
-                    **(formation_kwargs or {}),
-                )  # fmt: skip
-            except InfeasibleError:
-                logger.info("on the move: no Eq. 3.2 formation clear of the goal's obstacles")
-            else:
-                new = np.asarray(fres2.positions, dtype=float)
-                form_info = {
-                    "objective": fres2.objective,
-                    "method": fres2.method,
-                    "clear_at_goal": near.tolist(),
-                }
     else:
         new = np.asarray(spots, dtype=float) - c
         if new.shape != (len(survivors), 2):
@@ -1637,7 +1709,7 @@ def transition(
         src, poly_rel, survivors, asg.targets, np.asarray(goal, dtype=float), env,
         f_pos.reshape(-1, 2), [o.label for o in fail_obs],
         transport_iapf=transport_iapf, reposition_iapf=reposition, motion=motion,
-        safety=safety, dynamics=dynamics, t0=float(t0), rho=filt.rho,
+        safety=safety, dynamics=dynamics, t0=float(t0), rho=filt.rho, then=later,
     )  # fmt: skip
     all_obs = list(obstacles) + fail_obs
     xy = obstacle_array(all_obs)
@@ -1649,6 +1721,7 @@ def transition(
         Balance(np.zeros((0, 2)), range(n), survivors),
         _Progress(ctrl),
         _Stall(ctrl),
+        _AtGoal(ctrl),
     ]
     # the time limit of the pause's moves is motion.max_time per robot: the same budget
     # here, motion.max_time per survivor that has to move (at least one)
@@ -1674,7 +1747,9 @@ def transition(
             "reposition": reposition.as_dict(),
             "transport": transport_iapf.as_dict(),
             "goal": [float(x) for x in np.asarray(goal, dtype=float)],
+            "goals": [[float(x) for x in g] for g in (goal, *later)],
         },
+        goal_steps=list(ctrl.goal_steps),
     )
     logger.info(
         "on-the-move transition: %s after %.3f s, moved %s, min speed %.3f m/s",

@@ -219,6 +219,10 @@ def test_transition_bad_input_names_the_argument() -> None:
     for args, match in cases:
         with pytest.raises(InvalidInputError, match=match):
             transition(poly, *args, dynamics=DynamicsParams())
+    with pytest.raises(InvalidInputError, match="then must be a sequence of"):
+        transition(poly, q, ids, [1], [5, 0], then=np.array([9.0, 0.0]), dynamics=DynamicsParams())
+    with pytest.raises(InvalidInputError, match=r"then\[1\] must have shape"):
+        transition(poly, q, ids, [1], [5, 0], then=[[9, 0], [1, 2, 3]], dynamics=DynamicsParams())
 
 
 def test_braking_rows_on_the_scaled_mover_block_are_kept() -> None:
@@ -301,14 +305,14 @@ def _no_violation(res: mc.MissionResult) -> None:
 
 
 def test_a_stalled_transition_pauses_and_the_mission_succeeds() -> None:
-    """Campaign seed 2026, mid-leg, mission 45: the object reaches II while robot 4 is
-    still 0.8 m from its spot, with failed robot 2 between them (an IAPF local minimum of
-    the mover in the object's frame: no temporary targets on the move). The transition
-    stalls (kind 'trapped'), the object brakes to rest and the survivors finish under the
-    still object."""
+    """Campaign seed 2026, mid-leg, mission 22: the object goes on past II toward III
+    while robot 2 (held twice: its load box could not be renewed) never reaches its spot.
+    The transition stalls (kind 'trapped'), the object brakes to rest and the survivors
+    finish under the still object. (Mission 45, the IAPF local minimum of a mover that
+    stalled at rest at II before, now goes on past II and finishes at rest at III.)"""
     from mrs_convex.onthemove import STALL_TIME
 
-    res = _campaign_on_move(45)
+    res = _campaign_on_move(22)
     assert res.success, res.failure
     kinds = [s.kind for s in res.stages]
     i = kinds.index("transition")
@@ -321,29 +325,19 @@ def test_a_stalled_transition_pauses_and_the_mission_succeeds() -> None:
     _no_violation(res)
 
 
-def test_spots_are_reachable_where_the_object_ends_the_leg() -> None:
+def test_a_spot_pinned_at_the_waypoint_is_reached_past_it() -> None:
     """Campaign seed 2026, mid-leg, mission 4: failed robot 2 lies under the object at II,
-    0.23 m (< rho = 0.3 m) from robot 3's Eq. 3.2 spot. On main the object reached II, the
-    mover's clearance row pinned it 7 cm short of the spot and the transition stalled
-    (then paused). The spots are now solved again keeping d_r from the points under the
-    object at the goal, and the whole reconfiguration runs on the move."""
-    from mrs_convex import campaign as cp
-
+    0.23 m (< rho = 0.3 m) from robot 3's Eq. 3.2 spot. When the object waited at II for
+    the transition, the mover's clearance row pinned robot 3 7 cm short of its spot and
+    the transition stalled (then paused). The object now goes on past II (the failed
+    robot is left behind) and the whole reconfiguration runs on the move."""
     res = _campaign_on_move(4)
     assert res.success, res.failure
-    assert not [e for e in res.events if e.kind == "pause_fallback"]
+    assert not [e for e in res.events if e.kind in ("pause_fallback", "finish_at_rest")]
     tr = res.stages_of("transition")[0].result
     assert tr.success, tr.failure
-    form = next(e for e in tr.events if e.kind == "formation").detail
-    wp = cp.generate_mid_leg_mission(2026, 4)["scenario"]["waypoints"]
-    goal = np.asarray(wp[1]["position"])  # II: the fault is on I -> II
-    failed = next(e for e in tr.events if e.kind == "fault" and e.robot == 2)
-    f_at_goal = np.asarray(failed.detail["position"]) - goal  # in the frame of c_o at II
-    fixed = np.asarray(form["clear_at_goal"])
-    assert np.min(np.linalg.norm(fixed - f_at_goal, axis=1)) < 1e-9
-    spots = np.asarray(form["spots"])  # relative to the centroid
-    d = np.linalg.norm(spots[:, None, :] - fixed[None, :, :], axis=2)
-    assert float(d.min()) >= mc.FormationParams().d_r - 1e-6  # Eq. 3.1, above rho
+    assert tr.waypoints_passed == 1
+    assert 3 in [m["robot"] for m in tr.moves if m["reached"]]
     _no_violation(res)
 
 
@@ -351,13 +345,13 @@ def test_a_held_mover_stops_hands_off_and_requeues() -> None:
     """Campaign seed 2026, mid-leg, mission 3: robot 4's load box cannot be renewed at its
     move's rates (held). On main its nominal stayed the IAPF's, it slid along the box face
     above a_b dt and never handed off: the transition stalled. A held mover's nominal
-    relative velocity is now zero: it stops, carries, re-queues and the transition ends
-    on the move."""
+    relative velocity is now zero: it stops, carries, re-queues and the transition goes
+    on (on the move, or at rest at the last waypoint: never a stall)."""
     res = _campaign_on_move(3)
     assert res.success, res.failure
     assert not [e for e in res.events if e.kind == "pause_fallback"]
     tr = res.stages_of("transition")[0].result
-    assert tr.success, tr.failure
+    assert tr.success or tr.failure_record.kind == "at_goal", tr.failure
     held = [e for e in tr.events if e.kind == "deferred" and "held" in e.detail.get("reason", "")]
     assert held
     moved = [e.robot for e in tr.events if e.kind == "reposition_start"]
@@ -401,6 +395,47 @@ def test_a_stuck_queue_pauses_and_the_mission_succeeds() -> None:
     m = cp.mission_metrics(res)
     assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
     assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
+
+
+def test_the_transition_goes_on_past_a_waypoint_and_finishes_at_rest_at_the_last() -> None:
+    """The fault 1.5 s before waypoint II: the object stops at II (as a leg does), heads
+    on to III while the survivors keep repositioning (no leg to II after the fault), and
+    at rest at III with a survivor still to move, the rest is done under the still
+    object (event ``finish_at_rest``). Mission time 9.01 s against the pause's 10.36 s."""
+
+    def run(mode: str) -> mc.MissionResult:
+        return mc.run_mission(
+            OBJ,
+            [mc.Waypoint("I", [0, 0]), mc.Waypoint("II", [4, 0]), mc.Waypoint("III", [4, -1])],
+            n_robots=5,
+            faults=[mc.Fault((1,), at_time=FAULT_T)],
+            formation=mc.FormationParams(margin=0.25),
+            reconfigure=mode,
+            motion=mc.MotionParams(dt=0.004),
+        )
+
+    move, pause = run("on_the_move"), run("pause")
+    assert move.success and pause.success, (move.failure, pause.failure)
+    st = move.stages_of("transition")[0]
+    tr = st.result
+    assert tr.waypoints_passed == 1
+    at_ii = [e for e in tr.events if e.kind == "goal_reached"]
+    assert len(at_ii) == 1 and np.allclose(at_ii[0].detail["goal"], [4, 0])
+    k = int(np.searchsorted(tr.t, at_ii[0].t))
+    assert np.linalg.norm(tr.centroid[k] - [4, 0]) <= 0.01 and tr.speed[k] <= 0.05
+    assert np.allclose(tr.goal[k + 2], [4, -1]) and np.allclose(tr.goal[0], [4, 0])
+    labelled = [e for e in move.events if e.kind == "goal_reached" and st.t0 <= e.t < st.t1]
+    assert [e.detail["waypoint"] for e in labelled] == ["II"]
+    assert tr.failure_record.kind == "at_goal"
+    assert np.linalg.norm(tr.final_polygon.centroid - [4, -1]) <= 0.01
+    after = [s.kind for s in move.stages if s.t0 >= st.t1 - 1e-9 and s is not st]
+    assert "reconfiguration" in after
+    assert [e.kind for e in move.events].count("finish_at_rest") == 1
+    assert "pause_fallback" not in [e.kind for e in move.events]
+    # no transport leg to II after the fault: the transition's object went there
+    assert not [s for s in move.stages if s.kind == "transport" and s.t0 >= FAULT_T and s.leg == 1]
+    assert move.violations(1e-6) == []
+    assert move.t_end <= 0.9 * pause.t_end, (move.t_end, pause.t_end)
 
 
 def test_under_the_still_object_spots_keep_off_an_obstacle_beside_it() -> None:
