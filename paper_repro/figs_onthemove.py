@@ -115,11 +115,12 @@ def _fallbacks(mission: Any) -> list[Any]:
 
 
 def _min_speed_off_goal(tr: Any) -> tuple[float, float]:
-    """The smallest speed of the object in transition ``tr`` away from its waypoint.
+    """The smallest speed of the object in transition ``tr`` away from its waypoints.
 
     The speed of step k is |c_{k+1} - c_k| / dt; steps that start within the motion's
-    ``goal_tol`` of the waypoint (where the leg brings the object to rest) are left out.
-    Returns (that speed in m/s, or inf if no step is left, and ``goal_tol`` in m).
+    ``goal_tol`` of a waypoint of the transition (where it brings the object to rest, as a
+    leg does, before it goes on to the next one) are left out. Returns (that speed in
+    m/s, or inf if no step is left, and ``goal_tol`` in m).
     """
     t = np.asarray(tr.t, dtype=float)
     c = np.asarray(tr.centroid, dtype=float)
@@ -127,7 +128,9 @@ def _min_speed_off_goal(tr: Any) -> tuple[float, float]:
     if t.size < 2:
         return math.inf, tol
     v = np.linalg.norm(np.diff(c, axis=0), axis=1) / np.diff(t)
-    away = np.linalg.norm(c[:-1] - tr.real_goal, axis=1) > tol
+    goals = np.asarray(tr.params.get("goals") or [tr.real_goal], dtype=float)
+    gap = np.linalg.norm(c[:-1, None, :] - goals[None, :, :], axis=2).min(axis=1)
+    away = gap > tol
     return (float(v[away].min()) if away.any() else math.inf), tol
 
 
