@@ -164,8 +164,8 @@ a transition, and when survivors are still to move it goes on to the next waypoi
 (``transition(..., then=)``; event ``goal_reached``): the mission passes the waypoints
 after the fault's leg unless a fault waits at one or at a later time. Before this rule
 the object waited at the waypoint until the transition ended (campaign seed 2026
-mid-leg: 10 of 47 transitions, e.g. mission 1 with 6 s at rest; the median on-the-move /
-pause time ratio over the transitions fell from 1.018 to 0.848 with it). At rest at the
+mid-leg: 10 of 47 transitions, e.g. mission 1 with 6 s at rest; with this rule the median
+on-the-move / pause time ratio over the transitions is 0.842, from 0.996). At rest at the
 *last* waypoint, no new move starts; once the current one ends the transition ends with
 kind ``"at_goal"`` and the mission repositions the robots left under the still object
 (event ``finish_at_rest``), with the pause's stage (its temporary targets, no load boxes
@@ -183,7 +183,7 @@ counting waits for the object to slow down) ends with kind ``"trapped"``; the mi
 then brakes to rest and repositions the survivors under the still object.
 
 What is not done: several movers at once, the temporary targets of Sec. 3.4 for a
-trapped mover (a mover trapped in an IAPF local minimum runs into ``motion.max_time``),
+trapped mover (a trapped mover stalls the transition, which then pauses),
 the kinematic model (on the move needs ``dynamics``); the yaw bound assumes compliant
 (equal-spring) loads and samples the mover's box at its corners (not the worst case over
 static indeterminacy: robots of unequal heights or stiffness load the supports otherwise).
