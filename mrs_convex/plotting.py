@@ -1367,7 +1367,9 @@ def _frame_state(res: Any, key: tuple, r: float) -> tuple[ConvexPolygon, list[in
         temp = goal if float(np.linalg.norm(goal - c_goal)) > 1e-9 else None
         caption = "transport" + (" (temporary target)" if temp is not None else "")
         if getattr(res, "stage_kind", "") == "transition":
-            caption = "reconfiguration on the move"
+            # no temporary targets on the move: a row's goal that is not the last one is
+            # a waypoint the object goes on past (``TransitionResult.goal_steps``)
+            temp, caption = None, "reconfiguration on the move"
         return res.polygon_at(k), list(res.robot_ids), res.robots[k], temp, caption
     _, m, k = key
     moves = _moves(res)
