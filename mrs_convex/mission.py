@@ -1097,7 +1097,10 @@ class _MissionRun:
             why = self._brake_to_rest(heading)
             if why is not None:
                 return why
-            return self._reposition_still(survivors, leg, where)
+            # the still object's stage belongs to the leg the object is on now: past a
+            # waypoint, or at rest at the waypoint it headed to (MissionStage.leg)
+            moved_on = res.waypoints_passed > 0 or rec.kind == "at_goal"
+            return self._reposition_still(survivors, heading if moved_on else leg, where)
         if not res.success:
             return _wrap(
                 res.failure_record,

@@ -428,8 +428,13 @@ def test_the_transition_goes_on_past_a_waypoint_and_finishes_at_rest_at_the_last
     assert [e.detail["waypoint"] for e in labelled] == ["II"]
     assert tr.failure_record.kind == "at_goal"
     assert np.linalg.norm(tr.final_polygon.centroid - [4, -1]) <= 0.01
-    after = [s.kind for s in move.stages if s.t0 >= st.t1 - 1e-9 and s is not st]
-    assert "reconfiguration" in after
+    after = [s for s in move.stages if s.t0 >= st.t1 - 1e-9 and s is not st]
+    still = [s for s in after if s.kind == "reconfiguration"]
+    assert len(still) == 1 and still[0].leg == 2  # at rest at III: on leg II -> III
+    # the animation marks no temporary target at II (a waypoint on the way, not one)
+    from mrs_convex.plotting import _frame_state
+
+    assert _frame_state(tr, ("transport", 0), 0.1)[3] is None
     assert [e.kind for e in move.events].count("finish_at_rest") == 1
     assert "pause_fallback" not in [e.kind for e in move.events]
     # no transport leg to II after the fault: the transition's object went there
