@@ -1176,6 +1176,9 @@ class _MissionRun:
         )
         t1 = self._record_leg(team, heading, tr)
         self.velocity = np.zeros(2)
+        if tr.success:  # it reached its waypoint while braking (event goal_reached): the
+            # leg is done, and running it once more would report that waypoint twice
+            self.passed = max(self.passed, heading)
         if tr.success or _paused(tr):
             return None
         return _wrap(tr.failure_record, f"braking failed: {tr.failure}", "transport", t1)
@@ -1348,6 +1351,8 @@ class _MissionRun:
                 why = self.clear_goal(leg)
                 if why is not None:
                     return why
+                if leg <= self.passed:  # clear_goal braked onto the waypoint
+                    return None
             self.notify(name)
             slipped = self._slipped(name)
             if slipped is not None:

@@ -392,6 +392,8 @@ def test_a_stuck_queue_pauses_and_the_mission_succeeds() -> None:
     assert "reconfiguration" in kinds[i + 1 :]
     ev = [e for e in res.events if e.kind == "pause_fallback"]
     assert ev and "could not go on" in ev[-1].detail["reason"]
+    # the braking leg reaches II: the leg is not run once more (II reported once)
+    assert [e.kind for e in res.events].count("goal_reached") == len(res.waypoints) - 1
     m = cp.mission_metrics(res)
     assert m["collision_steps"] == m["outside_steps"] == m["balance_loss_steps"] == 0
     assert m["friction_steps"] == m["drive_steps"] == m["zmp_steps"] == 0
