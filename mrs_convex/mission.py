@@ -848,7 +848,9 @@ class _MissionRun:
     goal_rule: tuple[float, float] | None = None
     #: the object's velocity between stages (on the move: legs do not stop at faults), m/s
     velocity: FloatArray = field(default_factory=lambda: np.zeros(2))
-    #: the last waypoint an on-the-move transition reached and left (its legs are done)
+    #: the last waypoint whose leg is done early: an on-the-move transition reached and
+    #: left it, or a braking leg (``_brake_to_rest``) stopped on it; ``transport_leg``
+    #: skips the legs up to it
     passed: int = 0
 
     def __post_init__(self) -> None:
