@@ -316,8 +316,10 @@ class MissionResult:
         return "reached" if self.success else "failed"
 
     def violations(self, tol: float = 1e-9) -> list[Any]:
-        """Every monitor's violation episodes over every stage, in time order
-        (``sim.Violation`` records: monitor, times, worst margin, robot, obstacles)."""
+        """Every safety monitor's violation episodes over every stage, in time order
+        (``sim.Violation`` records: monitor, times, worst margin, robot, obstacles; a
+        transition's run-ending monitors, stuck queue / stall / at its goal, are not
+        safety margins and are left out, :meth:`TransitionResult.violations`)."""
         out = [v for st in self.stages if st.kind != "formation" for v in st.result.violations(tol)]
         return sorted(out, key=lambda v: v.t_start)
 
@@ -1081,7 +1083,8 @@ class _MissionRun:
             and rec.kind in ("trapped", "queue_stuck", "at_goal")
         ):
             if rec.kind == "at_goal":  # the object waits at its waypoint anyway
-                kind, reason = "finish_at_rest", str(res.failure)
+                kind = "finish_at_rest"
+                reason = f"{res.failure} (waypoint {self.waypoints[heading].label})"
                 # at rest: |v| <= a_b dt, the kernel's stop (no braking leg)
                 self.velocity = np.zeros(2)
             else:
@@ -1338,7 +1341,9 @@ class _MissionRun:
         return self.clear_goal(leg)
 
     def transport_leg(self, leg: int) -> Failure | None:
-        """Carry the object to waypoint ``leg``, pausing for timed faults (ch. 4)."""
+        """Carry the object to waypoint ``leg``, pausing for timed faults (ch. 4); a leg
+        already done (``passed``: a transition went past its waypoint, or a braking leg
+        stopped on it) is skipped."""
         team, wps, max_time = self.team, self.waypoints, self.max_time
         name = f"transport {wps[leg - 1].label} -> {wps[leg].label}"
         while True:

@@ -20,9 +20,10 @@ The model
   (they do not stay under the object, so Eq. 3.1 has nothing to keep clear of), assigned
   by the Hungarian method (Eq. 3.3-3.4). Positions below are relative to c_o. (A spot
   can be unreachable where the object stops, within rho of a failed robot or obstacle
-  under it there: the object then goes on to its next waypoint, or, at the last one, the
-  mission finishes under the still object with Eq. 3.1 keeping the spots clear; see
-  "Waypoints on the way".)
+  under it there: the object then goes on to its next waypoint; at the last one, a robot
+  still waiting to move is left to the still object's stage, which keeps the spots clear
+  (Eq. 3.1), while a mover already pinned there stalls the transition (``STALL_TIME``),
+  which then pauses; see "Waypoints on the way".)
 * **Carriers and movers.** A survivor that is not repositioning moves with the object
   (no slip): it *carries*. The survivor that repositions (the *mover*) slides under the
   object without friction and still supports it (the thesis's assumption; PHYSICS.md
@@ -162,11 +163,15 @@ transport leg then continues with the object's velocity (``transport(..., v0=)``
 **Waypoints on the way.** A transport leg stops at its waypoint; so does the object of
 a transition, and when survivors are still to move it goes on to the next waypoint
 (``transition(..., then=)``; event ``goal_reached``): the mission passes the waypoints
-after the fault's leg unless a fault waits at one or at a later time. Before this rule
+after the fault's leg unless a fault waits at one or at a later time, and the object does
+not head to a waypoint at which a new spot would lie within the clearance of a
+world-fixed obstacle (the mission's blocked-goal rule re-forms under the still object
+there). Before this rule
 the object waited at the waypoint until the transition ended (campaign seed 2026
 mid-leg: 10 of 47 transitions, e.g. mission 1 with 6 s at rest; with this rule the median
 on-the-move / pause time ratio over the transitions is 0.842, from 0.996). At rest at the
-*last* waypoint, no new move starts; once the current one ends the transition ends with
+*last* waypoint it may go to, no new move starts; once the current one ends the
+transition ends with
 kind ``"at_goal"`` and the mission repositions the robots left under the still object
 (event ``finish_at_rest``), with the pause's stage (its temporary targets, no load boxes
 or moving-object rates); the object would wait there anyway.
@@ -1008,7 +1013,7 @@ class TransitionController:
             and float(np.linalg.norm(self.src.v)) <= rest
             and float(np.linalg.norm(self.goal - self.src.c)) <= self.motion.goal_tol
         ):
-            if self.then:
+            if self.then and not self._blocked(self.then[0]):
                 # a waypoint on the way: the object goes on to the next one (the mover
                 # goes on too; the transport leg would have stopped here as well)
                 self.events.append(
@@ -1022,9 +1027,10 @@ class TransitionController:
                 self.goal = self.then.pop(0)
                 self.goal_steps.append(self.k)
             else:
-                # at rest at its last waypoint: nothing moves on any more, so the rest is
-                # the pause's (Sec. 3.5-3.6 under the still object, with its temporary
-                # targets and without the moving object's rates and load boxes)
+                # at rest at the last waypoint it may go to (or one whose next is blocked):
+                # nothing moves on any more, so the rest is the pause's (Sec. 3.5-3.6
+                # under the still object, with its temporary targets and without the
+                # moving object's rates and load boxes)
                 self.at_goal = True
         if m is not None:
             err = float(np.linalg.norm(self.src.rel[m] - self.spots[m]))
@@ -1062,6 +1068,18 @@ class TransitionController:
                     self._next_box(m)
         if self.src.mover is None and self.pending and not self.stuck and not self.at_goal:
             self._start_next()
+
+    def _blocked(self, goal: FloatArray) -> bool:
+        """Whether a survivor's new spot at ``goal`` lies within the clearance of a
+        world-fixed obstacle or failed robot (the mission's blocked-goal rule,
+        ``clear_goal``, then re-forms under the still object before that leg): the object
+        does not head there on the move."""
+        if not self.world_obs.size:
+            return False
+        keep = max(self.rho, self.tiapf.rho_c)
+        at = goal + self.spots
+        d = np.linalg.norm(at[:, None, :] - self.world_obs[None, :, :], axis=2)
+        return bool(float(d.min()) < keep)
 
     def _a_b(self) -> float:
         """The object's braking rate now (the move's, else the one of phi = 1)."""
@@ -1448,18 +1466,20 @@ class TransitionResult:
         return self.trajectory.positions
 
     @property
+    def goals(self) -> FloatArray:
+        """(k, 2) the waypoints the object may head to, in order (``goal``, ``then``), m."""
+        goals = self.params.get("goals") or [self.params.get("goal", (math.nan, math.nan))]
+        return np.asarray(goals, dtype=float).reshape(-1, 2)
+
+    @property
     def real_goal(self) -> FloatArray:
         """The waypoint the object headed to at the end (2,), m."""
-        goals = self.params.get("goals") or [self.params.get("goal", (math.nan, math.nan))]
-        return np.asarray(goals[len(self.goal_steps)], dtype=float)
+        return self.goals[len(self.goal_steps)]
 
     @property
     def goal(self) -> FloatArray:
         """(T, 2) the object's goal at every row (the waypoint it headed to), m."""
-        goals = np.asarray(
-            self.params.get("goals") or [self.params.get("goal", (math.nan, math.nan))],
-            dtype=float,
-        )
+        goals = self.goals
         which = np.searchsorted(
             np.asarray(self.goal_steps, dtype=int),
             np.arange(self.trajectory.t.shape[0]),

@@ -128,8 +128,7 @@ def _min_speed_off_goal(tr: Any) -> tuple[float, float]:
     if t.size < 2:
         return math.inf, tol
     v = np.linalg.norm(np.diff(c, axis=0), axis=1) / np.diff(t)
-    goals = np.asarray(tr.params.get("goals") or [tr.real_goal], dtype=float)
-    gap = np.linalg.norm(c[:-1, None, :] - goals[None, :, :], axis=2).min(axis=1)
+    gap = np.linalg.norm(c[:-1, None, :] - tr.goals[None, :, :], axis=2).min(axis=1)
     away = gap > tol
     return (float(v[away].min()) if away.any() else math.inf), tol
 

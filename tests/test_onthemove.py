@@ -483,3 +483,29 @@ def test_under_the_still_object_spots_keep_off_an_obstacle_beside_it() -> None:
     spots = np.array(list(res.targets.values()))
     assert float(np.linalg.norm(spots - obstacle.position, axis=1).min()) >= 0.3
     assert np.allclose(run.team.q, spots, atol=mc.MotionParams().goal_tol + 1e-9)
+
+
+def test_the_transition_does_not_head_to_a_blocked_waypoint() -> None:
+    """Obstacle A 0.1 m from robot 2's new spot at III: at II the object does not go on
+    to III on the move (a spot there lies within the clearance); the robots left finish
+    under the still object at II and the mission's blocked-goal rule re-forms for III."""
+    spots = np.array([[2.06055402, -0.40522697]])  # robot 2's spot (the run without A)
+    obstacle = mc.Obstacle("A", np.array([4.0, -4.0]) + spots[0] + [0.0, 0.1])
+    res = mc.run_mission(
+        OBJ,
+        [mc.Waypoint("I", [0, 0]), mc.Waypoint("II", [4, 0]), mc.Waypoint("III", [4, -4])],
+        n_robots=5,
+        faults=[mc.Fault((1,), at_time=FAULT_T)],
+        formation=mc.FormationParams(margin=0.25),
+        obstacles=[obstacle],
+        reconfigure="on_the_move",
+        motion=mc.MotionParams(dt=0.004),
+    )
+    assert res.success, res.failure
+    tr = res.stages_of("transition")[0].result
+    assert np.allclose(tr.spots[0], spots[0], atol=1e-6)
+    assert tr.waypoints_passed == 0 and tr.failure_record.kind == "at_goal"
+    assert np.linalg.norm(tr.final_polygon.centroid - [4, 0]) <= 0.01
+    kinds = [e.kind for e in res.events]
+    assert kinds.index("finish_at_rest") < kinds.index("goal_blocked")
+    assert res.violations(1e-6) == []
