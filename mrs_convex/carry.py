@@ -264,6 +264,27 @@ def _bisect(f_slope: Any, lo: FloatArray, hi: FloatArray, steps: int) -> FloatAr
     return 0.5 * (lo + hi)
 
 
+def _frame_brackets(
+    p: FloatArray, n: FloatArray, u: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The coordinates (x, y) of p_i^perp in the frame (u, u^perp), (E, k) each, and the
+    bisection brackets |tau| <= T, |t| <= t_max of :func:`_radial_general`, (E,) each.
+
+    Brackets: the minimum is <= S = sum n (t = tau = 0), each term is >= |1 - tau x_i|
+    and >= |t - tau y_i|, so |tau| <= 2 S / X (X = sum n |x|) and |t| <= (S + T Y) / S.
+    """
+    uperp = np.column_stack([-u[:, 1], u[:, 0]])
+    pp = np.stack([-p[..., 1], p[..., 0]], axis=-1)  # p^perp
+    x = np.einsum("ekj,ej->ek", pp, u)
+    y = np.einsum("ekj,ej->ek", pp, uperp)
+    s_sum = n.sum(axis=1)
+    xs = (n * np.abs(x)).sum(axis=1)
+    ys = (n * np.abs(y)).sum(axis=1)
+    big = np.where(xs > _EPS, 2.0 * s_sum / np.maximum(xs, _EPS), 1.0) * (1.0 + 1e-9)
+    tbig = np.where(s_sum > _EPS, (s_sum + big * ys) / np.maximum(s_sum, _EPS), 1.0) + 1e-9
+    return x, y, big, tbig
+
+
 def _radial(p: FloatArray, n: FloatArray, u: FloatArray) -> FloatArray:
     r""":func:`_radial_general`, the same floating-point operations in a cheaper layout.
 
@@ -282,15 +303,7 @@ def _radial(p: FloatArray, n: FloatArray, u: FloatArray) -> FloatArray:
     k = n.shape[1]
     if k >= 8 or k == 0:
         return _radial_general(p, n, u)
-    uperp = np.column_stack([-u[:, 1], u[:, 0]])
-    pp = np.stack([-p[..., 1], p[..., 0]], axis=-1)  # p^perp
-    x = np.einsum("ekj,ej->ek", pp, u)
-    y = np.einsum("ekj,ej->ek", pp, uperp)
-    s_sum = n.sum(axis=1)
-    xs = (n * np.abs(x)).sum(axis=1)
-    ys = (n * np.abs(y)).sum(axis=1)
-    big = np.where(xs > _EPS, 2.0 * s_sum / np.maximum(xs, _EPS), 1.0) * (1.0 + 1e-9)
-    tbig = np.where(s_sum > _EPS, (s_sum + big * ys) / np.maximum(s_sum, _EPS), 1.0) + 1e-9
+    x, y, big, tbig = _frame_brackets(p, n, u)
     xt, yt, nt = x.T.copy(), y.T.copy(), n.T.copy()  # (k, E)
 
     def colsum(q: FloatArray) -> FloatArray:
@@ -341,17 +354,7 @@ def _radial_general(p: FloatArray, n: FloatArray, u: FloatArray) -> FloatArray:
     convex in tau (its slope is the tau-derivative at the inner minimiser): nested
     bisection, each on the sign of a subgradient.
     """
-    uperp = np.column_stack([-u[:, 1], u[:, 0]])
-    pp = np.stack([-p[..., 1], p[..., 0]], axis=-1)  # p^perp
-    x = np.einsum("ekj,ej->ek", pp, u)
-    y = np.einsum("ekj,ej->ek", pp, uperp)
-    # brackets: the minimum is <= S = sum n (t = tau = 0), each term is >= |1 - tau x_i|
-    # and >= |t - tau y_i|, so |tau| <= 2 S / X (X = sum n |x|) and |t| <= (S + T Y) / S
-    s_sum = n.sum(axis=1)
-    xs = (n * np.abs(x)).sum(axis=1)
-    ys = (n * np.abs(y)).sum(axis=1)
-    big = np.where(xs > _EPS, 2.0 * s_sum / np.maximum(xs, _EPS), 1.0) * (1.0 + 1e-9)
-    tbig = np.where(s_sum > _EPS, (s_sum + big * ys) / np.maximum(s_sum, _EPS), 1.0) + 1e-9
+    x, y, big, tbig = _frame_brackets(p, n, u)
 
     def inner_t(tau: FloatArray) -> FloatArray:
         a = 1.0 - tau[:, None] * x
