@@ -43,9 +43,12 @@ def test_objective_ignores_row_order_at_angle_ties() -> None:
     assert formation_order(q, [0, 0]).tolist() == [3, 0, 1, 2]
     assert formation_order(swapped, [0, 0]).tolist() == [3, 1, 0, 2]
     a, b, c3, d = q[3], q[0], q[1], q[2]
+
+    def cross(e: np.ndarray, w: np.ndarray) -> float:  # the 2-D cross product (z of 3-D)
+        return float(e[0] * w[1] - e[1] * w[0])
+
     expect = sum(
-        abs(np.cross(v - u, -u)) / np.linalg.norm(v - u)
-        for u, v in ((a, b), (b, c3), (c3, d), (d, a))
+        abs(cross(v - u, -u)) / np.linalg.norm(v - u) for u, v in ((a, b), (b, c3), (c3, d), (d, a))
     ) + 0.5 * float(np.sum(q**2))
     assert formation_objective(q, [0, 0], 0.5) == pytest.approx(expect, rel=1e-14)
     _, g1 = objective_gradient(q, [0, 0], 0.5)
