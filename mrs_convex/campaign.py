@@ -1883,6 +1883,8 @@ class _SettingStats:
         self.physics_slip = array.array("d")  # max slip of each replayed mission, m
         self.physics_tilt = array.array("d")  # max tilt, deg
         self.physics_wall = array.array("d")
+        # on-the-move settings: what the faults did (transitions, see _transition_counts)
+        self.moves: Counter[str] = Counter()
         # the physics counts of on-the-move missions, by what their faults did
         self.physics_moves: dict[str, Counter[str]] = {}
         self.physics_moves_slip: dict[str, float] = {}  # largest max slip of each, m
@@ -1959,6 +1961,8 @@ class _SettingStats:
             self.reasons[failure_class(r)] += 1
         if status == "error":
             self.error_types[(r.get("error") or {}).get("type")] += 1
+        if _moves(str(r.get("safety", ""))):
+            self.moves[_transition_outcome(r)] += 1
         entry = r.get("physics")
         if isinstance(entry, Mapping):
             self._add_physics(entry, r.get("physics_wall"), _move_kind(r))
@@ -2008,6 +2012,8 @@ class _SettingStats:
                 for k, (m, ok) in sorted(self.by_robots.items())
             },
         }
+        if self.moves:
+            out["transitions"] = {k: int(self.moves[k]) for k in TRANSITION_OUTCOMES}
         if self.physics["checked"]:
             out["physics"] = self._physics_result()
         return out
@@ -2058,6 +2064,28 @@ class _SettingStats:
     def _count(self, key: str) -> dict[str, int]:
         missions, steps = self.counted[key]
         return {"missions": int(missions), "steps": int(steps)}
+
+
+#: What the faults of an on-the-move record did (:func:`_transition_outcome`).
+TRANSITION_OUTCOMES = ("on_the_move", "at_rest", "fell_back", "refused", "none")
+
+
+def _transition_outcome(r: Mapping[str, Any]) -> str:
+    """One of :data:`TRANSITION_OUTCOMES`, from a record's event counts.
+
+    ``"on_the_move"``: a transition started and ended on the move (no fallback, no finish
+    at rest); ``"at_rest"``: it ended at rest at its last waypoint and the robots left
+    finished under the still object (``finish_at_rest``); ``"fell_back"``: it started,
+    then stalled or its queue stuck (``pause_fallback``); ``"refused"``: on the move was
+    refused at the fault (``pause_fallback`` only); ``"none"``: no fault tried (e.g.
+    fewer than three survivors).
+    """
+    events = r.get("events") or {}
+    if events.get("transition_start"):
+        if events.get("pause_fallback"):
+            return "fell_back"
+        return "at_rest" if events.get("finish_at_rest") else "on_the_move"
+    return "refused" if events.get("pause_fallback") else "none"
 
 
 def _move_kind(r: Mapping[str, Any]) -> str | None:
@@ -2114,6 +2142,15 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     mission whose faults never tried (fewer than three survivors, a fault at the last
     waypoint) is in neither.
 
+    An on-the-move setting also has ``transitions``: how many records ran their transition
+    on the move, ended it at rest at the last waypoint, fell back after starting, were
+    refused at the fault, or never tried (:data:`TRANSITION_OUTCOMES`). With a pause
+    setting and its on-the-move twin (``"on"`` and ``"on-move"``) the summary adds
+    ``time_ratio["on-move / on"]``: the mission time on the move over the pause's, per
+    mission that both finished with at least three survivors, as ``n``, ``median``,
+    ``p25``, ``p75`` and the count ``at_most_0_8``, over the missions where a transition
+    started (``transition``) and over all of them (``all``).
+
     The records are consumed one at a time (any iterable, e.g. :func:`iter_records`).
 
     Parameters
@@ -2124,9 +2161,57 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``{"settings": {"on": {...}, "off": {...}}}`` (JSON-able).
+        ``{"settings": {"on": {...}, "off": {...}}}`` and, for paired modes,
+        ``"time_ratio"`` (JSON-able).
     """
-    return {"settings": {s: st.result() for s, st in _accumulate(records).items()}}
+    pairs: dict[str, dict[int, tuple[float, bool]]] = {}
+    stats = _accumulate(_paired(records, pairs))
+    out: dict[str, Any] = {"settings": {s: st.result() for s, st in stats.items()}}
+    ratios = _time_ratios(pairs)
+    if ratios:
+        out["time_ratio"] = ratios
+    return out
+
+
+def _paired(
+    records: Iterable[Mapping[str, Any]], pairs: dict[str, dict[int, tuple[float, bool]]]
+) -> Iterator[Mapping[str, Any]]:
+    """Pass ``records`` through, keeping (sim_time, transition started) of every success
+    with at least three survivors per setting and index (16 bytes a mission)."""
+    for r in records:
+        if r.get("success") and (r.get("n_survivors") or 0) >= 3 and r.get("sim_time"):
+            started = bool((r.get("events") or {}).get("transition_start"))
+            pairs.setdefault(r["safety"], {})[int(r["index"])] = (float(r["sim_time"]), started)
+        yield r
+
+
+def _time_ratios(pairs: Mapping[str, Mapping[int, tuple[float, bool]]]) -> dict[str, Any]:
+    """Per pause setting with an on-the-move twin (``"on"`` / ``"on-move"``): the mission
+    time on the move over the pause's, on the missions both finished with >= 3 survivors
+    (issue 16's measure): over those where a transition started and over all of them."""
+    out: dict[str, Any] = {}
+    for base in ("on", "off"):
+        pause, move = pairs.get(base), pairs.get(f"{base}-move")
+        if not pause or not move:
+            continue
+        both = sorted(set(pause) & set(move))
+        q = np.array([move[i][0] / pause[i][0] for i in both])
+        tr = np.array([move[i][1] for i in both], dtype=bool)
+
+        def stats(x: FloatArray) -> dict[str, Any]:
+            if not x.size:
+                return {"n": 0, "median": None, "p25": None, "p75": None, "at_most_0_8": 0}
+            p25, med, p75 = (float(v) for v in np.percentile(x, [25, 50, 75]))
+            return {
+                "n": int(x.size),
+                "median": med,
+                "p25": p25,
+                "p75": p75,
+                "at_most_0_8": int(np.sum(x <= 0.8)),
+            }
+
+        out[f"{base}-move / {base}"] = {"transition": stats(q[tr]), "all": stats(q)}
+    return out
 
 
 def _fmt(value: Any, spec: str = ".3f") -> str:
@@ -2245,6 +2330,15 @@ def format_summary(summary: Mapping[str, Any]) -> str:
                 ("  missions with a transition", moved("transition")),
                 ("  missions that fell back to the pause", moved("fallback")),
             ]
+    if any("transitions" in settings[n] for n in names):
+
+        def moves(s: Mapping[str, Any]) -> str:
+            t = s.get("transitions")
+            if t is None:
+                return "-"
+            return "/".join(str(t[k]) for k in TRANSITION_OUTCOMES[:4])
+
+        rows.append(("on the move: moving/at rest/fell back/refused", moves))
     width = max(len(r[0]) for r in rows)
     cols = [f"safety {n}" for n in names]
     colw = max([len(c) for c in cols] + [12])
@@ -2252,6 +2346,14 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     for label, get in rows:
         lines.append(
             label.ljust(width) + "  " + "  ".join(get(settings[n]).rjust(colw) for n in names)
+        )
+    for pair, r in summary.get("time_ratio", {}).items():
+        tr, every = r["transition"], r["all"]
+        lines.append(
+            f"mission time {pair} (both succeeded, >= 3 survivors): median "
+            f"{_fmt(tr['median'])} where a transition started (n = {tr['n']}, quartiles "
+            f"{_fmt(tr['p25'])} / {_fmt(tr['p75'])}, {tr['at_most_0_8']} <= 0.8); "
+            f"{_fmt(every['median'])} over every mission (n = {every['n']})"
         )
     return "\n".join(lines)
 

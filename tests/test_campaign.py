@@ -607,3 +607,39 @@ def test_metrics_read_the_kernel_record_like_the_arrays():
         seen_collision |= m["collision_steps"] > 0 and m["min_clearance"] < -cp.MARGIN_TOL
         seen_move |= any(st.kind == "reconfiguration" for st in result.stages)
     assert seen_collision and seen_move
+
+
+def test_summary_pairs_the_modes_time_ratio_by_hand():
+    """issue 16's measure: mission time on the move / pause per mission both finished
+    with >= 3 survivors, over the transitions and over all; and what each fault did."""
+
+    def rec(i, safety, t, events, success=True, survivors=4):
+        return {
+            "index": i, "safety": safety, "seed": 0, "n_robots": 5, "expected_failure": False,
+            "status": "success" if success else "failure", "success": success,
+            "failure": None if success else "trapped: leg", "sim_time": t,
+            "n_survivors": survivors, "events": events, "error": None, "wall_time": 1.0,
+        }  # fmt: skip
+
+    tr = {"transition_start": 1}
+    records = [
+        rec(0, "on", 10.0, {}), rec(0, "on-move", 7.0, dict(tr)),  # 0.7, on the move
+        rec(1, "on", 10.0, {}), rec(1, "on-move", 9.0, {**tr, "finish_at_rest": 1}),  # 0.9
+        rec(2, "on", 10.0, {}), rec(2, "on-move", 12.0, {**tr, "pause_fallback": 1}),  # 1.2
+        rec(3, "on", 10.0, {}), rec(3, "on-move", 10.0, {"pause_fallback": 1}),  # refused
+        rec(4, "on", 10.0, {}), rec(4, "on-move", 5.0, dict(tr), success=False),  # unpaired
+        rec(5, "on", 8.0, {}, survivors=2), rec(5, "on-move", 8.0, {}, survivors=2),
+    ]  # fmt: skip
+    s = cp.summarize(records)
+    assert s["settings"]["on-move"]["transitions"] == {
+        "on_the_move": 2, "at_rest": 1, "fell_back": 1, "refused": 1, "none": 1,
+    }  # fmt: skip
+    assert "transitions" not in s["settings"]["on"]
+    r = s["time_ratio"]["on-move / on"]
+    assert r["transition"]["n"] == 3 and r["transition"]["median"] == pytest.approx(0.9)
+    assert r["transition"]["at_most_0_8"] == 1
+    assert r["all"]["n"] == 4 and r["all"]["median"] == pytest.approx(0.95)
+    text = cp.format_summary(s)
+    assert "median 0.900 where a transition started (n = 3" in text
+    assert "2/1/1/1" in text
+    assert "time_ratio" not in cp.summarize([rec(0, "on", 10.0, {})])
