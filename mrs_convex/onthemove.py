@@ -160,21 +160,21 @@ carries (its velocity becomes the object's: a change of at most a_b dt, like the
 kernel's final stop). The transition ends when every survivor is on its spot; the
 transport leg then continues with the object's velocity (``transport(..., v0=)``).
 
-**Waypoints on the way.** A transport leg stops at its waypoint; so does the object of
-a transition, and when survivors are still to move it goes on to the next waypoint
+**Waypoints on the way.** A transport leg stops at its waypoint; so does the object of a
+transition, and when survivors are still to move it goes on to the next waypoint
 (``transition(..., then=)``; event ``goal_reached``): the mission passes the waypoints
-after the fault's leg unless a fault waits at one or at a later time, and the object does
-not head to a waypoint at which a new spot would lie within the clearance of a
+after the fault's leg unless a fault waits at one or at a later time, and the object
+does not head to a waypoint at which a new spot would lie within the clearance of a
 world-fixed obstacle (the mission's blocked-goal rule re-forms under the still object
-there). Before this rule
-the object waited at the waypoint until the transition ended (campaign seed 2026
-mid-leg: 10 of 47 transitions, e.g. mission 1 with 6 s at rest; with this rule the median
-on-the-move / pause time ratio over the transitions is 0.842, from 0.996). At rest at the
-*last* waypoint it may go to, no new move starts; once the current one ends the
-transition ends with
-kind ``"at_goal"`` and the mission repositions the robots left under the still object
-(event ``finish_at_rest``), with the pause's stage (its temporary targets, no load boxes
-or moving-object rates); the object would wait there anyway.
+there). Before this rule the object waited at the waypoint until the transition ended
+(campaign seed 2026 mid-leg: 10 of 47 transitions, e.g. mission 1 with 6 s at rest; with
+this rule the median on-the-move / pause time ratio over the transitions is 0.842, from
+0.996). At rest at the *last* waypoint it may go to, no new move starts; once the
+current one ends the transition ends with kind ``"at_goal"`` and the mission repositions
+the robots left under the still object (event ``finish_at_rest``), with the pause's
+stage (its temporary targets, no load boxes or moving-object rates); the object would
+wait there anyway.
+
 A queue in which no waiting robot may move ends the transition with kind ``"queue_stuck"``;
 the mission then brakes and finishes under the still object (``pause_fallback``).
 
